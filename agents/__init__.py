@@ -1,0 +1,25 @@
+"""Policies for the av_mpc_env scenarios: MPC agents, classical and RL baselines.
+
+Agents are created by name with :func:`agents.base.make_agent`; see :func:`available_agents`.
+Factories are imported lazily, so ``import agents`` does not load cvxpy or torch.
+"""
+
+from agents.base import Agent, available_agents, make_agent, register_agent
+
+# Classical baselines
+register_agent("idm-follower", "agents.baselines.follower:make_follower", None)
+# Speed-profile-shaping MPC (Mizushima et al., IFAC 2019) and its baselines
+register_agent("speed-shaping-mpc", "agents.speed_shaping.agent:make_multiple_slack", "speed-shaping-mpc.yaml")
+register_agent(
+    "speed-shaping-mpc-constant-slack",
+    "agents.speed_shaping.agent:make_constant_slack",
+    "speed-shaping-mpc-constant-slack.yaml",
+)
+register_agent("mpc-no-penalty", "agents.speed_shaping.agent:make_no_penalty", "mpc-no-penalty.yaml")
+register_agent("pd", "agents.speed_shaping.pd:make_pd", "pd.yaml")
+# Alternating-minimization MPC with actuator dynamics (Babu et al., ACC 2019)
+register_agent("am-mpc", "agents.am_mpc.agent:make_am_mpc", "am-mpc.yaml")
+register_agent("am-mpc-no-actuator", "agents.am_mpc.agent:make_am_mpc_no_actuator", "am-mpc-no-actuator.yaml")
+register_agent("joint-mpc", "agents.am_mpc.agent:make_joint_mpc", "joint-mpc.yaml")
+
+__all__ = ["Agent", "available_agents", "make_agent", "register_agent"]

@@ -1,0 +1,90 @@
+"""The Agent protocol and the agent registry.
+
+An agent is a policy usable outside this project: it knows the env only through its spaces,
+its observations and the reset ``info`` (e.g. ``info["action_scale"]``, ``info["dt_s"]``).
+
+    agent = make_agent("speed-shaping-mpc")
+    agent.reset(env.observation_space, env.action_space, info)
+    action = agent.act(obs)
+    agent.stats()   # compute time, solver status counts, fallbacks
+
+Agents declare which observation they need in ``observation`` (``"scene"`` for MPC agents,
+``"kinematics"`` for RL agents); the evaluation gives each agent that observation.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Protocol, runtime_checkable
+
+import gymnasium as gym
+import numpy as np
+import yaml
+
+CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs" / "agents"
+
+
+@runtime_checkable
+class Agent(Protocol):
+    """What every agent implements."""
+
+    name: str
+    observation: str  # "scene" or "kinematics"
+
+    def reset(self, observation_space: gym.Space, action_space: gym.Space, info: dict) -> None: ...
+
+    def act(self, obs: Any) -> np.ndarray: ...
+
+    def stats(self) -> dict[str, float]: ...
+
+
+@dataclass(frozen=True)
+class AgentEntry:
+    """A registered agent: a factory ``f(config: dict) -> Agent`` and its default config file."""
+
+    factory: str  # "module:callable", imported lazily (cvxpy/torch load only when used)
+    config_file: str | None  # file name under configs/agents/, or None
+
+
+_REGISTRY: dict[str, AgentEntry] = {}
+
+
+def register_agent(name: str, factory: str, config_file: str | None = None) -> None:
+    """Register an agent under ``name``; ``factory`` is ``"module:callable"``."""
+    _REGISTRY[name] = AgentEntry(factory, config_file)
+
+
+def available_agents() -> list[str]:
+    return sorted(_REGISTRY)
+
+
+def load_agent_config(name: str) -> dict[str, Any]:
+    """The default config of a registered agent (its YAML file), as a dict."""
+    entry = _entry(name)
+    if entry.config_file is None:
+        return {}
+    path = CONFIG_DIR / entry.config_file
+    with open(path, encoding="utf-8") as fh:
+        data = yaml.safe_load(fh) or {}
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: expected a mapping at top level, got {type(data).__name__}")
+    return data
+
+
+def make_agent(name: str, config: dict[str, Any] | None = None) -> Agent:
+    """Create a registered agent; ``config`` overrides keys of its default config file."""
+    entry = _entry(name)
+    merged = load_agent_config(name)
+    for key, value in (config or {}).items():
+        merged[key] = value
+    module_name, attr = entry.factory.split(":")
+    factory: Callable[..., Agent] = getattr(importlib.import_module(module_name), attr)
+    return factory(merged)
+
+
+def _entry(name: str) -> AgentEntry:
+    if name not in _REGISTRY:
+        raise ValueError(f"unknown agent {name!r}; available agents: {', '.join(available_agents())}")
+    return _REGISTRY[name]
