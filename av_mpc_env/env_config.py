@@ -1,0 +1,260 @@
+"""The scenario configuration: one frozen dataclass per section of ``configs/scenarios/*.yaml``.
+
+A scenario's YAML file is the source of every default number; :func:`load_scenario_config`
+merges user overrides (``gym.make(id, config={...})``) into it and validates the result, so a
+typo or an out-of-range value fails at construction with the key path in the message.
+Units are SI throughout: metres, seconds, m/s, m/s^2, radians.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from av_mpc_env.actuators import ActuatorConfig, SteeringConfig
+from av_mpc_env.config import ConfigError, deep_merge, from_dict, load_yaml, spec
+from av_mpc_env.vehicles import AccelSegment, LaneChange
+
+#: Where scenario YAML files live; override with the environment variable AV_MPC_CONFIG_DIR.
+CONFIG_DIR = Path(os.environ.get("AV_MPC_CONFIG_DIR", Path(__file__).resolve().parents[1] / "configs"))
+
+
+@dataclass(frozen=True)
+class RoadConfig:
+    """Straight road of parallel lanes along +x; lane ``i`` is centred at ``y = i * width``."""
+
+    lanes: int = spec(2, lo=1, hi=6)
+    lane_width_m: float = spec(4.0, lo=2.0, hi=6.0)
+    length_m: float = spec(1000.0, lo=50.0, hi=20000.0)
+    speed_limit_mps: float = spec(30.0, lo=1.0, hi=60.0)
+
+
+@dataclass(frozen=True)
+class StopLineConfig:
+    """A stop line with a traffic light (part of the scene, drawn when rendering)."""
+
+    enabled: bool = False
+    x_m: float = spec(200.0, lo=0.0)
+    red: bool = spec(True, doc="light state at t = 0")
+    green_after_s: float | None = spec(None, lo=0.0, doc="switch to green at this time, None = never")
+
+
+@dataclass(frozen=True)
+class EgoConfig:
+    """Initial state and actuators of the ego (``env.unwrapped.vehicle``)."""
+
+    lane: int = spec(0, lo=0)
+    x_m: float = spec(0.0)
+    speed_mps: float = spec(11.11, lo=0.0, hi=60.0)
+    actuator: ActuatorConfig = field(default_factory=ActuatorConfig)
+    steering: SteeringConfig = field(default_factory=SteeringConfig)
+
+
+@dataclass(frozen=True)
+class VehicleConfig:
+    """A scripted, non-reactive vehicle (acceleration timeline + scripted lane changes)."""
+
+    lane: int = spec(0, lo=0)
+    x_m: float = spec(50.0)
+    speed_mps: float = spec(10.0, lo=0.0, hi=60.0)
+    timeline: tuple[AccelSegment, ...] = ()
+    lane_changes: tuple[LaneChange, ...] = ()
+    stop_at_x_m: float | None = spec(None, doc="brake to stop the front bumper here, None = never")
+    stop_decel_mps2: float = spec(-1.47, lo=-20.0, hi=-0.01, doc="deceleration of that stop")
+    actuator: ActuatorConfig = field(default_factory=lambda: ActuatorConfig(model="ideal"))
+
+
+@dataclass(frozen=True)
+class TrafficConfig:
+    """Optional background traffic driven by highway-env's IDM/MOBIL."""
+
+    count: int = spec(0, lo=0, hi=50)
+    x_range_m: tuple[float, float] = spec((-100.0, 300.0))
+    speed_range_mps: tuple[float, float] = spec((15.0, 25.0), lo=0.0, hi=60.0)
+    min_spacing_m: float = spec(25.0, lo=5.0)
+    actuator: ActuatorConfig = field(default_factory=lambda: ActuatorConfig(model="ideal"))
+
+
+@dataclass(frozen=True)
+class ActionConfig:
+    """Action space: ``Box(-1, 1, (2,))`` [longitudinal, steering] or ``(1,)`` if not lateral."""
+
+    mode: str = spec("acceleration", choices=("acceleration", "velocity"))
+    lateral: bool = spec(True, doc="False: longitudinal only, the env steers (to task.target_lane)")
+    accel_range_mps2: tuple[float, float] = spec((-6.0, 4.0), lo=-20.0, hi=20.0)
+    speed_range_mps: tuple[float, float] = spec((0.0, 30.0), lo=0.0, hi=60.0)
+    max_steering_rad: float = spec(0.785, lo=0.0, lo_open=True, hi=1.2)
+
+    def validate(self, where: str) -> None:
+        lo, hi = self.accel_range_mps2
+        if not lo < 0.0 < hi:
+            raise ConfigError(f"{where}.accel_range_mps2: need low < 0 < high, got {list(self.accel_range_mps2)}")
+        if not self.speed_range_mps[0] < self.speed_range_mps[1]:
+            raise ConfigError(f"{where}.speed_range_mps: need low < high, got {list(self.speed_range_mps)}")
+
+
+@dataclass(frozen=True)
+class ObservationConfig:
+    """``kinematics`` (normalized Box, for RL), ``scene`` (physical Dict, for MPC), ``both``
+    (Dict of the two) or ``stock_kinematics`` (highway-env's pandas Kinematics, for comparison)."""
+
+    type: str = spec("kinematics", choices=("kinematics", "scene", "both", "stock_kinematics"))
+    vehicles_count: int = spec(8, lo=1, hi=50)
+    perception_range_m: float = spec(150.0, lo=10.0, hi=1000.0)
+
+
+@dataclass(frozen=True)
+class MetricsConfig:
+    """Bands and caps of the episode metrics (defaults: speed-shaping paper, Table 1)."""
+
+    comfort_accel_mps2: tuple[float, float] = spec((-0.981, 0.981))
+    comfort_jerk_mps3: tuple[float, float] = spec((-1.25, 0.909))
+    hard_accel_mps2: tuple[float, float] = spec((-1.96, 1.471))
+    gap_cap_m: float = spec(200.0, lo=1.0, doc="min gaps are reported as min(gap, cap)")
+    ttc_cap_s: float = spec(100.0, lo=1.0, doc="min TTC is reported as min(ttc, cap)")
+    sign_change_deadband_mps2: float = spec(0.05, lo=0.0, doc="|a| below this is not a sign")
+    overshoot_min_step_mps: float = spec(0.5, lo=0.0, doc="speed steps below this give 0 %")
+    trace: bool = spec(True, doc="keep the per-step trace in info['episode_trace']")
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Reward terms (for RL training; MPC agents do not use it). Per decision step:
+    ``speed * v / v_desired - collision * crashed - comfort * dist(a, comfort band)
+    - jerk * dist(j, jerk band) - overrun * stop_line_overrun_m - offroad * off_road``."""
+
+    speed: float = spec(0.1, lo=0.0)
+    collision: float = spec(10.0, lo=0.0)
+    comfort: float = spec(0.05, lo=0.0)
+    jerk: float = spec(0.01, lo=0.0)
+    overrun: float = spec(1.0, lo=0.0)
+    offroad: float = spec(5.0, lo=0.0)
+    lane: float = spec(0.05, lo=0.0, doc="penalty per step away from task.target_lane")
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """What the ego is asked to do (exposed in the ``scene`` observation's ``task``)."""
+
+    target_lane: int | None = spec(None, lo=0, doc="None: the ego's initial lane")
+    return_lane: int | None = spec(None, lo=0)
+    desired_speed_mps: float | None = spec(None, lo=0.0, doc="None: the speed limit")
+
+
+@dataclass(frozen=True)
+class RandomRange:
+    """A uniformly drawn value for the randomized variant, e.g. ``key: vehicles.0.x_m``."""
+
+    key: str
+    low: float
+    high: float
+    integer: bool = False
+
+
+@dataclass(frozen=True)
+class RenderConfig:
+    screen_width: int = spec(900, lo=100, hi=4000)
+    screen_height: int = spec(200, lo=50, hi=4000)
+    scaling: float = spec(5.0, lo=0.5, hi=50.0)
+    centering_position: tuple[float, float] = spec((0.35, 0.5), lo=0.0, hi=1.0)
+
+
+@dataclass(frozen=True)
+class ScenarioConfig:
+    """A whole scenario: timing, road, stop line, ego, scripted vehicles, traffic, spaces."""
+
+    scenario: str
+    simulation_frequency: int = spec(50, lo=1, hi=1000, doc="[Hz]")
+    policy_frequency: int = spec(10, lo=1, hi=1000, doc="[Hz], must divide simulation_frequency")
+    duration_s: float = spec(30.0, lo=0.0, lo_open=True, hi=3600.0)
+    event_time_s: float = spec(0.0, lo=0.0, doc="start of the event for overshoot/oscillation")
+    road: RoadConfig = field(default_factory=RoadConfig)
+    stop_line: StopLineConfig = field(default_factory=StopLineConfig)
+    ego: EgoConfig = field(default_factory=EgoConfig)
+    vehicles: tuple[VehicleConfig, ...] = ()
+    traffic: TrafficConfig = field(default_factory=TrafficConfig)
+    action: ActionConfig = field(default_factory=ActionConfig)
+    observation: ObservationConfig = field(default_factory=ObservationConfig)
+    metrics: MetricsConfig = field(default_factory=MetricsConfig)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    task: TaskConfig = field(default_factory=TaskConfig)
+    randomized: bool = spec(False, doc="draw the `randomization` ranges at every reset")
+    randomization: tuple[RandomRange, ...] = ()
+    render: RenderConfig = field(default_factory=RenderConfig)
+
+    def validate(self, where: str) -> None:
+        if self.simulation_frequency % self.policy_frequency != 0:
+            raise ConfigError(
+                f"{where}.policy_frequency: {self.policy_frequency} Hz does not divide "
+                f"simulation_frequency {self.simulation_frequency} Hz; allowed: a divisor of "
+                f"{self.simulation_frequency}, e.g. {_divisors(self.simulation_frequency)}"
+            )
+        lanes = self.road.lanes
+        for path, lane in self._lane_refs():
+            if lane is not None and not 0 <= lane < lanes:
+                raise ConfigError(f"{where}.{path}: lane {lane} does not exist; allowed 0..{lanes - 1}")
+        if self.ego.actuator.model == "velocity_tracking" and self.action.mode != "velocity":
+            raise ConfigError(
+                f"{where}.ego.actuator.model: 'velocity_tracking' needs action.mode 'velocity'"
+            )
+
+    def _lane_refs(self) -> list[tuple[str, int | None]]:
+        refs: list[tuple[str, int | None]] = [("ego.lane", self.ego.lane)]
+        refs += [("task.target_lane", self.task.target_lane), ("task.return_lane", self.task.return_lane)]
+        for i, v in enumerate(self.vehicles):
+            refs.append((f"vehicles.{i}.lane", v.lane))
+            refs += [(f"vehicles.{i}.lane_changes.{j}.to_lane", c.to_lane) for j, c in enumerate(v.lane_changes)]
+        return refs
+
+    @property
+    def frames_per_decision(self) -> int:
+        return self.simulation_frequency // self.policy_frequency
+
+    @property
+    def max_decisions(self) -> int:
+        """Number of decision steps of a full episode (the time limit, counted in steps)."""
+        return int(round(self.duration_s * self.policy_frequency))
+
+
+def _divisors(n: int) -> list[int]:
+    return [d for d in range(1, n + 1) if n % d == 0]
+
+
+def scenario_file(name: str) -> Path:
+    return CONFIG_DIR / "scenarios" / f"{name}.yaml"
+
+
+def load_scenario_config(name: str, overrides: dict[str, Any] | None = None) -> ScenarioConfig:
+    """The validated config of scenario ``name``: its YAML file merged with ``overrides``."""
+    path = scenario_file(name)
+    base = load_yaml(path)
+    merged = deep_merge(base, overrides or {})
+    merged.setdefault("scenario", name)
+    return from_dict(ScenarioConfig, merged, where=path.name)
+
+
+def set_dotted(data: dict[str, Any], key: str, value: Any) -> None:
+    """Set ``data["a"][0]["b"] = value`` for ``key = "a.0.b"`` (lists indexed by integers)."""
+    parts = key.split(".")
+    node: Any = data
+    for i, part in enumerate(parts):
+        last = i == len(parts) - 1
+        if isinstance(node, list):
+            idx = int(part)
+            if not 0 <= idx < len(node):
+                raise ConfigError(f"randomization key {key!r}: index {idx} out of range")
+            if last:
+                node[idx] = value
+            else:
+                node = node[idx]
+        elif isinstance(node, dict):
+            if part not in node:
+                raise ConfigError(f"randomization key {key!r}: {part!r} not found; known: {sorted(node)}")
+            if last:
+                node[part] = value
+            else:
+                node = node[part]
+        else:
+            raise ConfigError(f"randomization key {key!r}: cannot index into {node!r}")

@@ -1,0 +1,164 @@
+"""Fast observations built with numpy from the simulator state (no pandas).
+
+* :class:`SceneObservation` - the physical ``scene`` Dict for MPC agents
+  (layout in :mod:`av_mpc_env.scene`).
+* :class:`KinematicsObservation` - a flat, normalized float32 vector for RL agents:
+  ``EGO_FEATURES`` followed by ``vehicles_count`` blocks of ``VEHICLE_FEATURES`` (nearest
+  first, vehicles behind included, absent slots zero), every entry clipped to [-1, 1].
+* :class:`BothObservation` - ``Dict(kinematics=..., scene=...)``, so one evaluation run can
+  serve agents that need either.
+
+The env provides the physical state through :meth:`ScenarioEnv.scene_state`-like helpers; the
+observation types only arrange and scale it.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+from gymnasium import spaces
+from highway_env.envs.common.observation import ObservationType
+
+from av_mpc_env.scene import EGO_FIELDS, LANE_FIELDS, STOP_LINE_FIELDS, TASK_FIELDS, VEHICLE_FIELDS
+
+if TYPE_CHECKING:
+    from av_mpc_env.scenarios.base import ScenarioEnv
+
+#: Ego block of the kinematics vector (scales in :meth:`KinematicsObservation.observe`).
+EGO_FEATURES: tuple[str, ...] = (
+    "speed",  # / 40 m/s
+    "accel",  # / 6 m/s^2
+    "lane_offset",  # (y - centre of closest lane) / lane width
+    "heading",  # / (pi / 2)
+    "stop_line_distance",  # (stop line - front bumper) / perception range, 1 if none or green
+    "light_red",
+    "target_lane_offset",  # (target lane - current lane) / lanes
+)
+VEHICLE_FEATURES: tuple[str, ...] = ("presence", "dx", "dy", "dvx", "dvy", "heading")
+SPEED_SCALE_MPS = 40.0
+ACCEL_SCALE_MPS2 = 6.0
+
+
+class SceneObservation(ObservationType):
+    """Physical state Dict; see :mod:`av_mpc_env.scene` for keys and fields."""
+
+    def __init__(self, env: "ScenarioEnv", **kwargs: object) -> None:
+        super().__init__(env)
+        self.env: "ScenarioEnv" = env
+
+    def space(self) -> spaces.Dict:
+        cfg = self.env.cfg
+        V, L = cfg.observation.vehicles_count, cfg.road.lanes
+
+        def box(*shape: int) -> spaces.Box:
+            return spaces.Box(-np.inf, np.inf, shape=shape, dtype=np.float64)
+
+        return spaces.Dict(
+            {
+                "ego": box(len(EGO_FIELDS)),
+                "vehicles": box(V, len(VEHICLE_FIELDS)),
+                "lanes": box(L, len(LANE_FIELDS)),
+                "stop_line": box(len(STOP_LINE_FIELDS)),
+                "task": box(len(TASK_FIELDS)),
+                "time": box(1),
+            }
+        )
+
+    def observe(self) -> dict[str, np.ndarray]:
+        env = self.env
+        ego = env.vehicle
+        cfg = env.cfg
+        ego_row = np.array(
+            [
+                ego.position[0],
+                ego.position[1],
+                ego.heading,
+                ego.speed,
+                ego.accel_mps2,
+                ego.steering_rad,
+                ego.yaw_rate_radps,
+                ego.actuator.command,
+                env.lane_of(ego.position[1]),
+                ego.LENGTH,
+                ego.WIDTH,
+            ],
+            dtype=np.float64,
+        )
+        vehicles = np.zeros((cfg.observation.vehicles_count, len(VEHICLE_FIELDS)))
+        for row, v in zip(vehicles, env.nearby_vehicles()):
+            row[:] = (1.0, v.position[0], v.position[1], v.heading, v.speed,
+                      getattr(v, "accel_mps2", 0.0), env.lane_of(v.position[1]), v.LENGTH, v.WIDTH)
+        return {
+            "ego": ego_row,
+            "vehicles": vehicles,
+            "lanes": env.lanes_table(),
+            "stop_line": np.array(
+                [float(cfg.stop_line.enabled), cfg.stop_line.x_m, float(env.light_red)], dtype=np.float64
+            ),
+            "task": np.array(env.task_row(), dtype=np.float64),
+            "time": np.array([env.time_s], dtype=np.float64),
+        }
+
+
+class KinematicsObservation(ObservationType):
+    """Normalized flat vector of the ego and its nearest vehicles (front and behind)."""
+
+    def __init__(self, env: "ScenarioEnv", **kwargs: object) -> None:
+        super().__init__(env)
+        self.env: "ScenarioEnv" = env
+
+    def space(self) -> spaces.Box:
+        n = len(EGO_FEATURES) + self.env.cfg.observation.vehicles_count * len(VEHICLE_FEATURES)
+        return spaces.Box(-1.0, 1.0, shape=(n,), dtype=np.float32)
+
+    def observe(self) -> np.ndarray:
+        env, cfg = self.env, self.env.cfg
+        ego = env.vehicle
+        width = cfg.road.lane_width_m
+        rng = cfg.observation.perception_range_m
+        lane = env.lane_of(ego.position[1])
+        if cfg.stop_line.enabled and env.light_red:
+            stop = (cfg.stop_line.x_m - ego.position[0] - ego.LENGTH / 2) / rng
+        else:
+            stop = 1.0
+        ego_block = [
+            ego.speed / SPEED_SCALE_MPS,
+            ego.accel_mps2 / ACCEL_SCALE_MPS2,
+            (ego.position[1] - lane * width) / width,
+            ego.heading / (np.pi / 2),
+            stop,
+            float(env.light_red),
+            (env.target_lane - lane) / cfg.road.lanes,
+        ]
+        V = cfg.observation.vehicles_count
+        others = np.zeros((V, len(VEHICLE_FEATURES)))
+        ev = ego.velocity
+        y_scale = cfg.road.lanes * width
+        for row, v in zip(others, env.nearby_vehicles()):
+            vel = v.velocity
+            row[:] = (
+                1.0,
+                (v.position[0] - ego.position[0]) / rng,
+                (v.position[1] - ego.position[1]) / y_scale,
+                (vel[0] - ev[0]) / SPEED_SCALE_MPS,
+                (vel[1] - ev[1]) / SPEED_SCALE_MPS,
+                v.heading / (np.pi / 2),
+            )
+        obs = np.concatenate([np.asarray(ego_block), others.ravel()])
+        return np.clip(obs, -1.0, 1.0).astype(np.float32)
+
+
+class BothObservation(ObservationType):
+    """``Dict(kinematics=..., scene=...)``."""
+
+    def __init__(self, env: "ScenarioEnv", **kwargs: object) -> None:
+        super().__init__(env)
+        self.kinematics = KinematicsObservation(env)
+        self.scene = SceneObservation(env)
+
+    def space(self) -> spaces.Dict:
+        return spaces.Dict({"kinematics": self.kinematics.space(), "scene": self.scene.space()})
+
+    def observe(self) -> dict[str, object]:
+        return {"kinematics": self.kinematics.observe(), "scene": self.scene.observe()}

@@ -1,0 +1,47 @@
+"""Rendering: highway-env's viewer plus the stop line and its traffic light."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import pygame
+from highway_env.envs.common.graphics import EnvViewer
+
+if TYPE_CHECKING:
+    from av_mpc_env.scenarios.base import ScenarioEnv
+
+RED = (220, 30, 30)
+GREEN = (30, 180, 60)
+WHITE = (250, 250, 250)
+
+
+class ScenarioViewer(EnvViewer):
+    """Draws the road and vehicles (highway-env), then the stop line across every lane and a
+    traffic light beside the road, red or green with the light state."""
+
+    def __init__(self, env: "ScenarioEnv") -> None:
+        super().__init__(env)
+        self.scenario_env = env
+
+    def display(self) -> None:
+        super().display()
+        env = self.scenario_env
+        s = env.cfg.stop_line
+        if not self.enabled or not s.enabled:
+            return
+        road = env.cfg.road
+        surface = self.sim_surface
+        color = RED if env.light_red else GREEN
+        y_top = -road.lane_width_m / 2
+        y_bottom = (road.lanes - 0.5) * road.lane_width_m
+        x0, y0 = surface.pos2pix(s.x_m, y_top)
+        _, y1 = surface.pos2pix(s.x_m, y_bottom)
+        width_px = max(surface.pix(0.6), 3)
+        pygame.draw.rect(surface, WHITE, (x0 - width_px, y0, 2 * width_px, y1 - y0))
+        pygame.draw.rect(surface, color, (x0 - width_px // 2, y0, width_px, y1 - y0))
+        lx, ly = surface.pos2pix(s.x_m + 1.5, y_top - 1.5)
+        pygame.draw.circle(surface, (40, 40, 40), (lx, ly), max(surface.pix(1.2), 5))
+        pygame.draw.circle(surface, color, (lx, ly), max(surface.pix(0.9), 4))
+        if not self.offscreen:
+            self.screen.blit(surface, (0, 0))
+            pygame.display.flip()
