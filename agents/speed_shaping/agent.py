@@ -1,0 +1,175 @@
+"""Speed-profile-shaping MPC agents (Mizushima, Okawa, Nonaka, IFAC 2019).
+
+Every decision: read the ``scene`` observation -> CC + ACC + combination
+(:mod:`~agents.speed_shaping.reference`) -> MPC (:mod:`~agents.speed_shaping.mpc`, built once
+at construction) -> planned acceleration at the next decision, lag-compensated for the ego's
+actuator (:mod:`~agents.speed_shaping.actuation`) -> normalized action (with lane-keeping
+steering when the action has a steering channel).
+
+MPC initial state ``x0 = [0, v, a]``: the relative running distance 0, the measured speed and
+the measured *realised* acceleration (``scene`` ego ``accel_mps2``).
+
+**Fallback** when the QP is infeasible or the solver fails (never an exception in an episode;
+counted in :meth:`stats`), in this order:
+
+1. the *shifted previous plan*: if the last successful plan is at most
+   ``fallback_max_age_steps`` decisions old, still covers the next decision, and its predicted
+   distance and speed still respect the *current* limits ``d_bar``, ``v_bar`` (a plan made
+   before a cut-in would not), follow it;
+2. otherwise *maximum braking within the hard limit*: command ``a_min``.
+
+Variants (registry names): ``speed-shaping-mpc`` (multiple slack), ``speed-shaping-mpc-constant-
+slack`` (one slack per horizon), ``mpc-no-penalty`` (hard constraints only).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from agents.speed_shaping.actuation import (
+    StepTimer,
+    lag_compensated_command,
+    plan_accel_at,
+    plan_state_at,
+    to_env_action,
+)
+from agents.speed_shaping.config import SpeedShapingConfig, load_config
+from agents.speed_shaping.mpc import MPCSolution, SpeedShapingMPC
+from agents.speed_shaping.reference import Reference, build_reference, time_grid
+from av_mpc_env.action_scale import ActionScale
+from av_mpc_env.scene import SceneView
+
+#: Tolerance when checking an old plan against the current limits [m] and [m/s].
+PLAN_TOL = 0.05
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A successful MPC plan: initial state (3,), jerk (N,), decision index, ego x [m] then."""
+
+    x0: np.ndarray
+    u: np.ndarray
+    step: int
+    x_abs_m: float
+
+
+class SpeedShapingAgent:
+    """One speed-shaping MPC agent; ``slack`` is ``multiple``, ``constant`` or ``none``."""
+
+    observation = "scene"
+
+    def __init__(self, cfg: SpeedShapingConfig, slack: str) -> None:
+        self.cfg, self.slack, self.name = cfg, slack, cfg.name
+        self.mpc = SpeedShapingMPC(cfg.mpc, slack)  # canonicalized once, here
+        self.t_grid = time_grid(cfg.mpc.horizon_s, cfg.mpc.n_steps)
+        self.scale: ActionScale | None = None
+        self.dt = 0.1
+        self.last_reference: Reference | None = None
+        self.last_solution: MPCSolution | None = None
+        self._reset_counters()
+
+    def _reset_counters(self) -> None:
+        self._step = 0
+        self._plan: Plan | None = None
+        self.n_solves = self.n_failures = self.n_shifted = self.n_braking = 0
+        self.solve_ms: list[float] = []
+        self.timer = StepTimer()
+
+    def reset(self, observation_space: gym.Space, action_space: gym.Space, info: dict) -> None:
+        """Read the action scale and decision period from the reset ``info``; clear the stats."""
+        self.scale = ActionScale.from_info(info)
+        if tuple(action_space.shape) != self.scale.shape:
+            raise ValueError(f"action space {action_space} does not match the action scale {self.scale}")
+        self.dt = float(info.get("dt_s", 0.1))
+        self._reset_counters()
+
+    def act(self, obs: Any) -> np.ndarray:
+        """One decision; returns a float32 action in ``Box(-1, 1, shape)``."""
+        assert self.scale is not None, "call reset() first"
+        self.timer.start()
+        view = SceneView(obs)
+        accel_cmd = self._decide(view)
+        action = to_env_action(view, self.scale, accel_cmd, self.cfg.lane_keeping)
+        self._step += 1
+        self.timer.stop()
+        return action
+
+    def _decide(self, view: SceneView) -> float:
+        """Acceleration command [m/s^2] for this decision."""
+        c = self.cfg.mpc
+        ref = build_reference(view, self.t_grid, self.cfg.reference, c.a_s_min_mps2)
+        a0 = view.ego("accel_mps2")
+        x0 = np.array([0.0, max(view.ego("speed_mps"), 0.0), a0])
+        x_ref = np.vstack([ref.d_t, ref.v_t, ref.a_t])
+        sol = self.mpc.solve(x0, x_ref, ref.d_bar[1:], ref.v_bar[1:])
+        self.n_solves += 1
+        self.solve_ms.append(1e3 * sol.solve_time_s)
+        self.last_reference, self.last_solution = ref, sol
+        if sol.ok and sol.u is not None:
+            self._plan = Plan(x0, sol.u.copy(), self._step, view.ego("x_m"))
+            a_plan, _ = plan_accel_at(a0, sol.u, c.dt_h, self.dt)
+            return lag_compensated_command(a0, a_plan, self.dt, self.cfg.actuator_tau_s)
+        self.n_failures += 1
+        return self._fallback(view, ref, a0)
+
+    def _fallback(self, view: SceneView, ref: Reference, a0: float) -> float:
+        """Shifted previous plan if it is recent and still safe, else ``a_min`` (see module doc)."""
+        plan = self._plan
+        if plan is not None and self._plan_usable(plan, view, ref):
+            age_t = (self._step - plan.step) * self.dt
+            a_plan, _ = plan_accel_at(plan.x0[2], plan.u, self.cfg.mpc.dt_h, age_t + self.dt)
+            self.n_shifted += 1
+            return lag_compensated_command(a0, a_plan, self.dt, self.cfg.actuator_tau_s)
+        self.n_braking += 1
+        return self.cfg.mpc.a_min_mps2
+
+    def _plan_usable(self, plan: Plan, view: SceneView, ref: Reference) -> bool:
+        """Recent, still covering the next decision, and within the current limits."""
+        age = self._step - plan.step
+        age_t = age * self.dt
+        if age > self.cfg.fallback_max_age_steps or age_t + self.dt > self.cfg.mpc.horizon_s:
+            return False
+        k = np.nonzero(age_t + self.t_grid[1:] <= self.cfg.mpc.horizon_s + 1e-9)[0] + 1
+        states = plan_state_at(plan.x0, plan.u, self.cfg.mpc.dt_h, age_t + self.t_grid[k])
+        d_now = states[0] - (view.ego("x_m") - plan.x_abs_m)
+        return bool(np.all(d_now <= ref.d_bar[k] + PLAN_TOL) and np.all(states[1] <= ref.v_bar[k] + PLAN_TOL))
+
+    def stats(self) -> dict[str, float]:
+        """Solver and timing counters since the last reset."""
+        out = {
+            "solves": float(self.n_solves),
+            "solver_failures": float(self.n_failures),
+            "fallbacks": float(self.n_shifted + self.n_braking),
+            "fallbacks_shifted_plan": float(self.n_shifted),
+            "fallbacks_max_braking": float(self.n_braking),
+            "solve_time_ms_mean": float(np.mean(self.solve_ms)) if self.solve_ms else 0.0,
+        }
+        out.update(self.timer.stats())
+        return out
+
+
+def _make(config: dict[str, Any] | None, slack: str, where: str) -> SpeedShapingAgent:
+    cfg = load_config(SpeedShapingConfig, config, where)
+    return SpeedShapingAgent(cfg, slack)
+
+
+def make_multiple_slack(config: dict[str, Any] | None = None) -> SpeedShapingAgent:
+    """The proposed method: one slack per horizon step (``speed-shaping-mpc``)."""
+    return _make(config, "multiple", "speed-shaping-mpc config")
+
+
+def make_constant_slack(config: dict[str, Any] | None = None) -> SpeedShapingAgent:
+    """Eq. (18)-(19): one slack shared by the horizon (``speed-shaping-mpc-constant-slack``)."""
+    return _make(config, "constant", "speed-shaping-mpc-constant-slack config")
+
+
+def make_no_penalty(config: dict[str, Any] | None = None) -> SpeedShapingAgent:
+    """MPC without penalty: hard constraints (8)-(11) only (``mpc-no-penalty``)."""
+    return _make(config, "none", "mpc-no-penalty config")
+
+
+__all__ = ["SpeedShapingAgent", "make_multiple_slack", "make_constant_slack", "make_no_penalty"]

@@ -1,0 +1,166 @@
+"""The MPC of the speed-shaping paper (Sec. 3), as a CVXPY DPP problem built once.
+
+Model (eq. 2): triple integrator ``x = [d, v, a]`` with jerk input ``u``, zero-order hold with
+the horizon step ``dt_h = horizon_s / n_steps`` (Table 1: 7 s / 30).
+
+Decision variables: ``u[0..N-1]``, ``x[0..N]`` (tied by (2) and ``x[0] = x0``), slacks
+``s_u[0..N-1]`` and ``s_a[1..N]`` (stored as ``s_a[0..N-1]`` for steps 1..N):
+
+* ``multiple``: one slack per step (the proposed method);
+* ``constant``: one slack shared by the whole horizon (eq. 18-19); its cost is (16) with every
+  ``s[k]`` equal, i.e. ``N/2 Q_a s_a^2`` (the paper: "as with (16)");
+* ``none``: "MPC without penalty", hard constraints (8)-(11) only.
+
+State constraints are imposed on ``k = 1..N`` (``x[0]`` is the measurement and may already be
+outside a band); jerk constraints on ``k = 0..N-1``.
+
+Parameters (``cp.Parameter``, so the problem is DPP and canonicalized once): ``x0`` (3,),
+``x_ref`` (3, N+1) = ``[d_t; v_t; a_t]``, ``d_bar`` (N,), ``v_bar`` (N,). They enter only the
+linear cost term and the right-hand sides, so ``P`` and ``A`` of the QP are constant and the
+``fast`` backend (:mod:`agents.speed_shaping.fastqp`) can update a persistent solver with new
+``q``, ``b`` only. The ``cvxpy`` backend calls ``problem.solve`` (DPP-cached) for checking.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import cvxpy as cp
+import numpy as np
+
+from agents.speed_shaping.config import SLACK_VARIANTS, MPCConfig
+from agents.speed_shaping.fastqp import AffineQPData, make_backend
+
+
+def triple_integrator(dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Zero-order-hold matrices of eq. (2): ``x[k+1] = Ad x[k] + Bd u[k]``, (3,3) and (3,)."""
+    Ad = np.array([[1.0, dt, dt * dt / 2.0], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
+    Bd = np.array([dt**3 / 6.0, dt * dt / 2.0, dt])
+    return Ad, Bd
+
+
+@dataclass
+class MPCSolution:
+    """One solve. Arrays are None when ``ok`` is False.
+
+    :param u: optimal jerk (N,) [m/s^3]. :param x: predicted states (3, N+1).
+    :param s_a: acceleration slack (N,) or (1,). :param s_u: jerk slack (N,) or (1,).
+    """
+
+    ok: bool
+    status: str
+    u: np.ndarray | None
+    x: np.ndarray | None
+    s_a: np.ndarray | None
+    s_u: np.ndarray | None
+    objective: float
+    solve_time_s: float
+
+
+class SpeedShapingMPC:
+    """The QP of Sec. 3.3 for one slack variant; build once, call :meth:`solve` every step."""
+
+    def __init__(self, cfg: MPCConfig, slack: str = "multiple") -> None:
+        if slack not in SLACK_VARIANTS:
+            raise ValueError(f"slack must be one of {SLACK_VARIANTS}, got {slack!r}")
+        self.cfg, self.slack = cfg, slack
+        self.N, self.dt_h = cfg.n_steps, cfg.dt_h
+        self.Ad, self.Bd = triple_integrator(self.dt_h)
+        self._build()
+        self.backend_name = cfg.backend
+        self.fast: AffineQPData | None = None
+        if cfg.backend == "fast":
+            self.fast = AffineQPData(self.problem, self.params)
+            self.qp = make_backend(self.fast, cfg.solver)
+
+    # -- formulation -----------------------------------------------------------------------
+    def _build(self) -> None:
+        c, N = self.cfg, self.N
+        self.x0 = cp.Parameter(3, name="x0")
+        self.x_ref = cp.Parameter((3, N + 1), name="x_ref")  # [d_t; v_t; a_t], eq. (15)
+        self.d_bar = cp.Parameter(N, name="d_bar")  # steps 1..N
+        self.v_bar = cp.Parameter(N, name="v_bar")
+        self.params = [self.x0, self.x_ref, self.d_bar, self.v_bar]
+        self.u = cp.Variable(N, name="u")  # jerk
+        self.x = cp.Variable((3, N + 1), name="x")
+        d, v, a = self.x[0, 1:], self.x[1, 1:], self.x[2, 1:]
+        model = [  # eq. (2)
+            self.x[:, 0] == self.x0,
+            self.x[:, 1:] == self.Ad @ self.x[:, :-1] + self.Bd.reshape(3, 1) @ cp.reshape(self.u, (1, N), order="F"),
+        ]
+        hard = [
+            d <= self.d_bar,  # eq. (8)
+            v >= c.v_min_mps, v <= self.v_bar,  # eq. (9)
+            a >= c.a_min_mps2, a <= c.a_max_mps2,  # eq. (10)
+            self.u >= c.u_min_mps3, self.u <= c.u_max_mps3,  # eq. (11)
+        ]  # fmt: skip
+        e = self.x - self.x_ref  # eq. (14)
+        q_d, q_v, q_a = c.q_diag
+        tracking = q_d * cp.sum_squares(e[0]) + q_v * cp.sum_squares(e[1]) + q_a * cp.sum_squares(e[2])
+        cost = 0.5 * tracking + 0.5 * c.r * cp.sum_squares(self.u)  # eq. (16), first two terms
+        soft: list[cp.Constraint] = []
+        self.s_a = self.s_u = None
+        if self.slack != "none":
+            n_s = N if self.slack == "multiple" else 1
+            weight = 1.0 if self.slack == "multiple" else float(N)  # sum over k of equal slacks
+            self.s_a = cp.Variable(n_s, name="s_a", nonneg=False)
+            self.s_u = cp.Variable(n_s, name="s_u", nonneg=False)
+            soft = [
+                a >= c.a_s_min_mps2 - self.s_a, a <= c.a_s_max_mps2 + self.s_a,  # eq. (12)/(18)
+                self.u >= c.u_s_min_mps3 - self.s_u, self.u <= c.u_s_max_mps3 + self.s_u,  # eq. (13)/(19)
+                self.s_a >= 0, self.s_u >= 0,
+            ]  # fmt: skip
+            cost = cost + 0.5 * weight * (c.q_a * cp.sum_squares(self.s_a) + c.q_u * cp.sum_squares(self.s_u))
+        self.constraints = {"model": model, "hard": hard, "soft": soft}
+        self.problem = cp.Problem(cp.Minimize(cost), model + hard + soft)
+        assert self.problem.is_dpp(), "the MPC must be DPP (parameters affine, built once)"
+
+    # -- solving ---------------------------------------------------------------------------
+    def set_parameters(self, x0: np.ndarray, x_ref: np.ndarray, d_bar: np.ndarray, v_bar: np.ndarray) -> None:
+        """``x0`` (3,), ``x_ref`` (3, N+1), ``d_bar`` and ``v_bar`` (N,) for steps 1..N."""
+        self.x0.value = np.asarray(x0, float)
+        self.x_ref.value = np.asarray(x_ref, float)
+        self.d_bar.value = np.asarray(d_bar, float)
+        self.v_bar.value = np.asarray(v_bar, float)
+
+    def solve(self, x0: np.ndarray, x_ref: np.ndarray, d_bar: np.ndarray, v_bar: np.ndarray) -> MPCSolution:
+        """Solve with the configured backend; never raises on solver failure (``ok=False``)."""
+        self.set_parameters(x0, x_ref, d_bar, v_bar)
+        if self.fast is not None:
+            return self._solve_fast()
+        return self.solve_cvxpy()
+
+    def _solve_fast(self) -> MPCSolution:
+        assert self.fast is not None
+        p = self.fast.stack()
+        try:
+            res = self.qp.solve(p)
+        except Exception as exc:  # a solver crash is a failed solve, not an episode crash
+            return MPCSolution(False, f"error: {exc}", None, None, None, None, np.inf, 0.0)
+        if not res.ok or res.z is None:
+            return MPCSolution(False, res.status, None, None, None, None, np.inf, res.solve_time_s)
+        z, f = res.z, self.fast
+        s_a = f.value(z, self.s_a) if self.s_a is not None else None
+        s_u = f.value(z, self.s_u) if self.s_u is not None else None
+        return MPCSolution(
+            True, res.status, f.value(z, self.u), f.value(z, self.x), s_a, s_u, f.objective(z, p), res.solve_time_s
+        )
+
+    def solve_cvxpy(self, solver: str | None = None) -> MPCSolution:
+        """``problem.solve`` on the current parameter values (DPP cache: no re-canonicalization)."""
+        name = {"clarabel": cp.CLARABEL, "piqp": cp.PIQP}[solver or self.cfg.solver]
+        t0 = time.perf_counter()
+        try:
+            self.problem.solve(solver=name)
+        except cp.error.SolverError as exc:
+            return MPCSolution(False, f"error: {exc}", None, None, None, None, np.inf, time.perf_counter() - t0)
+        dt = time.perf_counter() - t0
+        if self.problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
+            return MPCSolution(False, str(self.problem.status), None, None, None, None, np.inf, dt)
+        s_a = None if self.s_a is None else np.asarray(self.s_a.value)
+        s_u = None if self.s_u is None else np.asarray(self.s_u.value)
+        return MPCSolution(
+            True, str(self.problem.status), np.asarray(self.u.value), np.asarray(self.x.value), s_a, s_u,
+            float(self.problem.value), dt,
+        )  # fmt: skip

@@ -1,0 +1,81 @@
+"""PD baseline of the speed-shaping paper, eq. (17).
+
+Same upper-level controller as the MPC (CC + ACC + combination, :func:`build_reference`);
+the target acceleration used is the current one, ``a_t[0]``. With the measured realised
+acceleration ``a`` and the decision period ``dt``:
+
+    e[k] = a_t[k] - a[k],     u[k] = K_P e[k] + K_D (e[k] - e[k-1]) / dt        (17)
+
+``u`` is a jerk [m/s^3]; integrating it over one decision gives the acceleration wanted at the
+next decision, ``a + u dt``, which is lag-compensated for the actuator exactly as for the MPC
+(:func:`~agents.speed_shaping.actuation.lag_compensated_command`). There are no constraints:
+the paper's point is that PD exceeds the hard acceleration limit. ``e[-1] = e[0]`` (no
+derivative kick on the first decision).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from agents.speed_shaping.actuation import StepTimer, lag_compensated_command, to_env_action
+from agents.speed_shaping.config import PDConfig, load_config
+from agents.speed_shaping.reference import build_reference, time_grid
+from av_mpc_env.action_scale import ActionScale
+from av_mpc_env.scene import SceneView
+
+#: Comfortable deceleration used only for the reference's speed limit when above it [m/s^2].
+A_S_MIN = -0.981
+
+
+class PDAgent:
+    """Eq. (17) on the combined CC/ACC target acceleration."""
+
+    observation = "scene"
+
+    def __init__(self, cfg: PDConfig) -> None:
+        self.cfg, self.name = cfg, cfg.name
+        self.t_grid = time_grid(cfg.horizon_s, cfg.n_steps)
+        self.scale: ActionScale | None = None
+        self.dt = 0.1
+        self._e_prev: float | None = None
+        self.timer = StepTimer()
+
+    def reset(self, observation_space: gym.Space, action_space: gym.Space, info: dict) -> None:
+        self.scale = ActionScale.from_info(info)
+        if tuple(action_space.shape) != self.scale.shape:
+            raise ValueError(f"action space {action_space} does not match the action scale {self.scale}")
+        self.dt = float(info.get("dt_s", 0.1))
+        self._e_prev = None
+        self.timer = StepTimer()
+
+    def jerk(self, a_target: float, a: float) -> float:
+        """Eq. (17): jerk [m/s^3] from the target and measured acceleration [m/s^2]."""
+        e = a_target - a
+        e_prev = e if self._e_prev is None else self._e_prev
+        self._e_prev = e
+        return self.cfg.k_p * e + self.cfg.k_d * (e - e_prev) / self.dt
+
+    def act(self, obs: Any) -> np.ndarray:
+        assert self.scale is not None, "call reset() first"
+        self.timer.start()
+        view = SceneView(obs)
+        ref = build_reference(view, self.t_grid, self.cfg.reference, A_S_MIN)
+        a = view.ego("accel_mps2")
+        u = self.jerk(float(ref.a_t[0]), a)
+        accel_cmd = lag_compensated_command(a, a + u * self.dt, self.dt, self.cfg.actuator_tau_s)
+        action = to_env_action(view, self.scale, accel_cmd, self.cfg.lane_keeping)
+        self.timer.stop()
+        return action
+
+    def stats(self) -> dict[str, float]:
+        out = {"solves": 0.0, "solver_failures": 0.0, "fallbacks": 0.0}
+        out.update(self.timer.stats())
+        return out
+
+
+def make_pd(config: dict[str, Any] | None = None) -> PDAgent:
+    """Factory for the registry name ``pd``."""
+    return PDAgent(load_config(PDConfig, config, "pd config"))
