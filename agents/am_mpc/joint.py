@@ -1,0 +1,162 @@
+"""Joint baseline: v_c and theta_dd optimized together by sequential convex programming.
+
+The paper compares its alternating minimization against "the joint formulation" that optimizes
+both controls simultaneously; it gives no details, so this is [ours], built to be a fair
+comparison: the same objective J (:func:`agents.am_mpc.model.total_cost`), the same
+constraints and bounds, the same collision linearization and slack, the same stopping
+tolerance epsilon and iteration cap. The full motion model is linearized about the last
+iterate (v_hat, theta_hat)::
+
+    x[i+1] = x[i] + dt (cos th_hat v[i] - v_hat sin th_hat (theta[i] - th_hat))
+    y[i+1] = y[i] + dt (sin th_hat v[i] + v_hat cos th_hat (theta[i] - th_hat))
+
+(the actuator and heading chains are linear and kept exact), with trust regions on both
+blocks: |theta - theta_hat| <= theta_trust and |v_c - v_c_hat| <= v_trust. The curvature row
+|theta_d[i]| <= kappa_max v[i] is linear in the joint variables and needs no linearization.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import cvxpy as cp
+import numpy as np
+
+from agents.am_mpc.layers import LayerResult, _Layer, localize
+from agents.am_mpc.model import Instance, MotionModel, Plan, total_cost
+
+
+class JointLayer(_Layer):
+    """One SCP step over (v_c, theta_dd): a convex QP built once with Parameters (DPP)."""
+
+    def __init__(self, model: MotionModel) -> None:
+        super().__init__(model)
+        N, dt, lim, w = self.N, self.dt, model.limits, self.w
+        d, alpha = model.delay_steps, model.alpha
+        self.v0 = cp.Parameter(name="v0")
+        self.a0 = cp.Parameter(name="a0")
+        self.v_desired = cp.Parameter(name="v_desired")
+        self.theta0 = cp.Parameter(name="theta0")
+        self.theta_d0 = cp.Parameter(name="theta_d0")
+        self.cth = cp.Parameter(N, name="cos_theta_dt")  # dt cos th_hat
+        self.sth = cp.Parameter(N, name="sin_theta_dt")  # dt sin th_hat
+        self.vs = cp.Parameter(N, name="v_sin_dt")  # dt v_hat sin th_hat
+        self.vc_ = cp.Parameter(N, name="v_cos_dt")  # dt v_hat cos th_hat
+        self.ox = cp.Parameter(N, name="offset_x")  # dt v_hat sin th_hat th_hat
+        self.oy = cp.Parameter(N, name="offset_y")  # -dt v_hat cos th_hat th_hat
+        self.theta_hat = cp.Parameter(N, name="theta_hat")
+        self.v_c_hat = cp.Parameter(N, name="v_c_hat")
+        self.theta_trust = cp.Parameter(nonneg=True, name="theta_trust")
+        self.v_trust = cp.Parameter(nonneg=True, name="v_trust")
+        self.past = cp.Parameter(d, name="past_commands") if d > 0 else None
+        self.v_c = cp.Variable(N, name="v_c")
+        self.v = cp.Variable(N + 1, name="v")
+        self.theta_dd = cp.Variable(N, name="theta_dd")
+        self.theta = cp.Variable(N + 1, name="theta")
+        self.theta_d = cp.Variable(N + 1, name="theta_d")
+        v, vc, x, y = self.v, self.v_c, self.x, self.y
+        th, thd, tdd = self.theta, self.theta_d, self.theta_dd
+        u = cp.hstack([self.past, vc[: N - d]]) if d > 0 else vc
+        acc = (v[1:] - v[:-1]) / dt
+        cons = self._shared_constraints() + [
+            v[0] == self.v0,
+            v[1:] == alpha * v[:-1] + (1.0 - alpha) * u,
+            th[0] == self.theta0,
+            thd[0] == self.theta_d0,
+            thd[1:] == thd[:-1] + dt * tdd,
+            th[1:] == th[:-1] + dt * thd[:-1] + (dt * dt / 2.0) * tdd,
+            x[1:] == x[:-1] + cp.multiply(self.cth, v[:-1]) - cp.multiply(self.vs, th[:-1]) + self.ox,
+            y[1:] == y[:-1] + cp.multiply(self.sth, v[:-1]) + cp.multiply(self.vc_, th[:-1]) + self.oy,
+            vc >= 0,
+            vc <= lim.v_max_mps,
+            v[1 + d :] <= lim.v_max_mps,
+            acc[d:] >= lim.a_min_mps2,
+            acc[d:] <= lim.a_max_mps2,
+            cp.abs(thd[1:]) <= lim.yaw_rate_max_radps,
+            cp.abs(tdd) <= lim.yaw_accel_max_radps2,
+            # curvature |theta_d| <= kappa v: linear jointly (rows the commands can reach)
+            thd[1 + d :] <= lim.curvature_max_1pm * v[1 + d :],
+            -thd[1 + d :] <= lim.curvature_max_1pm * v[1 + d :],
+            cp.abs(th[1:] - self.theta_hat) <= self.theta_trust,
+            cp.abs(vc - self.v_c_hat) <= self.v_trust,
+        ]
+        cost = self._shared_cost()
+        self._heading_cost(cost, th, thd, tdd)
+        self._speed_cost(cost, v, vc, self.v_desired, self.a0)
+        self._build(cost.expression(), cons, {"v_c": vc, "theta_dd": tdd})
+
+    def solve(self, inst: Instance, last: Plan, theta_trust: float, v_trust: float) -> LayerResult:
+        dt, d = self.dt, self.model.delay_steps
+        v, th = last.v[:-1], last.theta[:-1]
+        c, s = np.cos(th), np.sin(th)
+        self._set_shared(inst, last.x, last.y)
+        self.v0.value, self.a0.value, self.v_desired.value = inst.v0, inst.a0, inst.v_desired
+        self.theta0.value, self.theta_d0.value = inst.theta0, inst.theta_d0
+        self.cth.value, self.sth.value = c * dt, s * dt
+        self.vs.value, self.vc_.value = v * s * dt, v * c * dt
+        self.ox.value, self.oy.value = v * s * th * dt, -v * c * th * dt
+        self.theta_hat.value = last.theta[1:]
+        self.v_c_hat.value = last.v_c
+        self.theta_trust.value, self.v_trust.value = theta_trust, v_trust
+        if self.past is not None:
+            self.past.value = self.model.applied_commands(last.v_c, inst.past_commands)[:d]
+        r = self.solver.solve()
+        if not r.ok:
+            return LayerResult(False, r.status, np.inf, None, None, r.iterations)
+        return LayerResult(True, r.status, r.objective, r.values["v_c"], r.values["theta_dd"], r.iterations)
+
+
+@dataclass
+class SolveInfo:
+    """What one MPC solve did (AM or joint), for stats and the benchmark.
+
+    :param iterations: outer iterations (AM: angular + velocity pair; joint: one SCP step).
+    :param qp_solves: number of QPs solved; :param qp_iterations: total Clarabel iterations.
+    :param cost: final J on the true model; :param costs: J after every layer / step.
+    """
+
+    ok: bool
+    status: str
+    iterations: int = 0
+    qp_solves: int = 0
+    qp_iterations: int = 0
+    cost: float = float("inf")
+    costs: list[float] = field(default_factory=list)
+    solve_time_s: float = 0.0
+
+
+def converged(previous: float, current: float, epsilon: float) -> bool:
+    """Relative cost change below epsilon (absolute below epsilon for |J| < 1)."""
+    return abs(current - previous) <= epsilon * max(1.0, abs(previous))
+
+
+class JointSCP:
+    """Sequential convex programming on the joint QP to the same tolerance as AM."""
+
+    def __init__(self, model: MotionModel) -> None:
+        self.model = model
+        self.layer = JointLayer(model)
+
+    def solve(self, inst: Instance, guess: Plan) -> tuple[Plan, SolveInfo]:
+        """Plan from ``guess`` (controls are re-simulated from ``inst``); plan in inst's frame."""
+        t0 = time.perf_counter()
+        it = self.model.config.iteration
+        local = localize(inst)
+        plan = self.model.rollout(local, guess.v_c, guess.theta_dd)
+        info = SolveInfo(ok=True, status="solved", costs=[total_cost(self.model, local, plan)])
+        for _ in range(it.max_iterations):
+            r = self.layer.solve(local, plan, it.heading_trust_rad, it.velocity_trust_mps)
+            info.qp_solves += 1
+            info.qp_iterations += r.qp_iterations
+            if not r.ok:
+                info.ok, info.status = False, f"joint: {r.status}"
+                break
+            plan = self.model.rollout(local, r.v_c, r.theta_dd)
+            info.iterations += 1
+            info.costs.append(total_cost(self.model, local, plan))
+            if converged(info.costs[-2], info.costs[-1], it.epsilon):
+                break
+        info.cost = info.costs[-1] if info.ok else float("inf")
+        info.solve_time_s = time.perf_counter() - t0
+        return self.model.rollout(inst, plan.v_c, plan.theta_dd), info

@@ -1,0 +1,343 @@
+"""The two layers of Algorithm 1 (Babu et al., ACC 2019) as parametrized CVXPY problems.
+
+Both layers are convex QPs built ONCE per agent with ``cp.Parameter``s (DPP: ``is_dpp()`` is
+true) and re-solved with Clarabel for new parameter values (:mod:`agents.am_mpc.fast`).
+Coordinates are local: the instance is shifted so that the ego starts at x = 0 (keeps the
+numbers of the collision rows well scaled; see :func:`localize`).
+
+* :class:`AngularLayer` — Algorithm 1 line 6: optimize theta_dd with v_c (hence the actual
+  speed v) fixed. The positions are linearized in theta about the last iterate theta_hat,
+  the collision constraints are linearized about the last iterate's positions (with slack
+  s_theta), and a trust region |theta - theta_hat| <= theta_trust bounds the step.
+* :class:`VelocityLayer` — Algorithm 1 line 12: optimize v_c with theta_dd (hence theta)
+  fixed. Positions are then affine in v, so nothing is linearized except the concave part of
+  the DC constraint g_j >= 1 (convex-concave procedure): g_j is replaced by its first-order
+  expansion at the last iterate, a global under-estimator of the convex g_j, so a point that
+  satisfies the linearized constraint satisfies the true one (conservative). No trust region.
+
+Collision rows (both layers): for obstacle slot j and step i = 1..N, with
+``p_hat = (x_hat[i], y_hat[i])`` the last iterate and ``grad = dg_j/dp(p_hat)``::
+
+    g_j(p_hat) + grad . (p - p_hat) >= 1 - s[i]     <=>     gx x[i] + gy y[i] + s[i] >= rhs
+
+Absent slots get ``gx = gy = 0, rhs = -1`` — a row that always holds — so the problem
+structure never changes with the number of obstacles. The slack s[i] >= 0 is shared by all
+obstacles at step i (the paper's s_theta(t_i) / s_v(t_i)) and penalized with weight w (L1).
+Road edges (the paper's imaginary obstacles) are linear rows on y with their own slack
+[ours: soft with a large weight, so a warm start slightly across an edge cannot make the QP
+infeasible].
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import cvxpy as cp
+import numpy as np
+import scipy.sparse as sp
+
+from agents.am_mpc.fast import SolveResult, make_solver
+from agents.am_mpc.model import Instance, MotionModel, Obstacles, Plan, reference_x_final
+
+
+def localize(inst: Instance) -> Instance:
+    """The same instance in a frame where the ego starts at x = 0 (obstacles shifted too)."""
+    if inst.x0 == 0.0:
+        return inst
+    obs = replace(inst.obstacles, x=inst.obstacles.x - inst.x0)
+    return replace(inst, x0=0.0, obstacles=obs)
+
+
+def collision_rows(obs: Obstacles, x_hat: np.ndarray, y_hat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Linearized ellipse rows (gx, gy, rhs), each (M, N), about ``(x_hat, y_hat)`` (N+1,).
+
+    ``g(p) >= g(p_hat) + grad(p_hat) . (p - p_hat)`` for the convex g, hence the row is a
+    conservative inner approximation of ``g >= 1``.
+    """
+    dx = x_hat[None, 1:] - obs.x[:, 1:]
+    dy = y_hat[None, 1:] - obs.y[:, 1:]
+    a2 = (obs.a**2)[:, None]
+    b2 = (obs.b**2)[:, None]
+    g = dx * dx / a2 + dy * dy / b2
+    gx = 2.0 * dx / a2
+    gy = 2.0 * dy / b2
+    rhs = 1.0 - g + gx * x_hat[None, 1:] + gy * y_hat[None, 1:]
+    absent = ~obs.present
+    gx[absent], gy[absent], rhs[absent] = 0.0, 0.0, -1.0
+    return gx, gy, rhs
+
+
+def difference_matrix(n: int) -> np.ndarray:
+    """(n-1, n) first difference: (D z)[i] = z[i+1] - z[i]."""
+    return np.diff(np.eye(n), axis=0)
+
+
+class QuadraticCost:
+    """A separable QP objective sum_k z_k' Q_k z_k + (parameter-affine linear terms).
+
+    Why not ``cp.sum_squares(expr)``: CVXPY canonicalizes each such term with an auxiliary
+    variable and an equality row per entry (+50 % KKT size here); ``quad_form`` on a plain
+    variable goes straight into P. Squares of parameter-only terms are constants and are
+    dropped, so the QP objective equals J up to a constant (we never use its absolute value).
+    """
+
+    def __init__(self) -> None:
+        self._quad: dict[int, tuple[cp.Variable, np.ndarray]] = {}
+        self._linear: list[cp.Expression] = []
+
+    def square(self, var: cp.Variable, weights: np.ndarray | float, index: slice | np.ndarray, target=None) -> None:
+        """Add sum_i w_i (var[i] - target)^2 over ``index`` (target: number, Parameter or None)."""
+        n = var.size
+        sel = np.zeros(n)
+        sel[index] = weights
+        self.form(var, np.diag(sel))
+        if target is not None:
+            self._linear.append(-2.0 * target * (sel @ var))
+
+    def form(self, var: cp.Variable, Q: np.ndarray) -> None:
+        """Add var' Q var (Q constant, symmetric PSD)."""
+        if var.id in self._quad:
+            self._quad[var.id] = (var, self._quad[var.id][1] + Q)
+        else:
+            self._quad[var.id] = (var, np.array(Q, dtype=float))
+
+    def linear(self, expr: cp.Expression) -> None:
+        self._linear.append(expr)
+
+    def expression(self) -> cp.Expression:
+        terms = [cp.quad_form(v, sp.csc_matrix(Q), assume_PSD=True) for v, Q in self._quad.values()]
+        return cp.sum(cp.hstack(terms + [cp.reshape(e, (1,), order="F") if e.ndim == 0 else e for e in self._linear]))
+
+
+@dataclass
+class LayerResult:
+    """A layer's solution: the new controls, its QP objective and solver info."""
+
+    ok: bool
+    status: str
+    objective: float
+    v_c: np.ndarray | None
+    theta_dd: np.ndarray | None
+    qp_iterations: int
+
+
+class _Layer:
+    """Parameters and rows shared by the layers (obstacles, road, goal, targets)."""
+
+    def __init__(self, model: MotionModel) -> None:
+        self.model = model
+        cfg = model.config
+        self.N, self.M, self.dt = model.N, cfg.obstacles.max_count, model.dt
+        self.w = cfg.cost
+        N, M = self.N, max(self.M, 1)
+        self.gx = cp.Parameter((M, N), name="gx")
+        self.gy = cp.Parameter((M, N), name="gy")
+        self.rhs = cp.Parameter((M, N), name="rhs")
+        self.y_target = cp.Parameter(name="y_target")
+        self.y_min = cp.Parameter(name="y_min")
+        self.y_max = cp.Parameter(name="y_max")
+        self.x_f = cp.Parameter(name="x_f")
+        self.x0 = cp.Parameter(name="x0")
+        self.y0 = cp.Parameter(name="y0")
+        self.x = cp.Variable(N + 1, name="x")
+        self.y = cp.Variable(N + 1, name="y")
+        self.s = cp.Variable(N, name="s")  # collision slack s_theta / s_v (per step)
+        self.s_road = cp.Variable(N, name="s_road")
+
+    def _shared_constraints(self) -> list:
+        x1, y1 = self.x[1:], self.y[1:]
+        rows = cp.multiply(self.gx, cp.vstack([x1] * self.gx.shape[0])) + cp.multiply(
+            self.gy, cp.vstack([y1] * self.gy.shape[0])
+        )
+        return [
+            self.x[0] == self.x0,
+            self.y[0] == self.y0,
+            rows + cp.vstack([self.s] * self.gx.shape[0]) >= self.rhs,
+            self.s >= 0,
+            self.s_road >= 0,
+            y1 >= self.y_min - self.s_road,
+            y1 <= self.y_max + self.s_road,
+        ]
+
+    def _shared_cost(self) -> QuadraticCost:
+        """Terms of J that depend on the positions: lateral tracking, goal (8), slacks."""
+        w, N = self.w, self.N
+        cost = QuadraticCost()
+        y_w = np.full(N + 1, w.lateral_y)
+        y_w[0] = 0.0
+        y_w[N] += w.goal_y
+        cost.square(self.y, y_w, slice(None), self.y_target)  # sum (y - y_t)^2 + (y_N - y_f)^2
+        cost.square(self.x, w.goal_x, N, self.x_f)  # (x_N - x_f)^2
+        cost.linear(w.slack * cp.sum(self.s) + w.road_slack * cp.sum(self.s_road))
+        return cost
+
+    def _heading_cost(self, cost: QuadraticCost, th: cp.Variable, thd: cp.Variable, tdd: cp.Variable) -> None:
+        """J_theta's own terms: heading, yaw rate, angular acceleration, theta_N of (8)."""
+        w, N = self.w, self.N
+        th_w = np.full(N + 1, w.heading)
+        th_w[0] = 0.0
+        th_w[N] += w.goal_heading
+        cost.square(th, th_w, slice(None))
+        cost.square(thd, w.yaw_rate, slice(1, None))
+        cost.square(tdd, w.yaw_accel, slice(None))
+
+    def _speed_cost(self, cost: QuadraticCost, v: cp.Variable, vc: cp.Variable, v_desired, a0) -> None:
+        """J_v's own terms: speed tracking, acceleration, jerk (first one against the measured
+        acceleration a0), command rate."""
+        w, N, dt = self.w, self.N, self.dt
+        cost.square(v, w.speed, slice(1, None), v_desired)
+        D1 = difference_matrix(N + 1) / dt  # accelerations (N, N+1)
+        D2 = difference_matrix(N) @ D1 / dt  # jerks 1..N-1
+        cost.form(v, w.accel * D1.T @ D1 + w.jerk * (D2.T @ D2 + np.outer(D1[0], D1[0]) / dt**2))
+        cost.linear(-2.0 * w.jerk / dt**2 * a0 * (D1[0] @ v))  # -2 a0 acc_0 / dt^2
+        Dc = difference_matrix(N) / dt
+        cost.form(vc, w.command_rate * Dc.T @ Dc)
+
+    def _set_shared(self, inst: Instance, x_hat: np.ndarray, y_hat: np.ndarray) -> None:
+        gx, gy, rhs = collision_rows(inst.obstacles, x_hat, y_hat)
+        if self.M == 0:  # one dummy slot that always holds
+            gx, gy, rhs = np.zeros((1, self.N)), np.zeros((1, self.N)), -np.ones((1, self.N))
+        self.gx.value, self.gy.value, self.rhs.value = gx, gy, rhs
+        self.y_target.value = inst.y_target
+        self.y_min.value, self.y_max.value = inst.y_min, inst.y_max
+        self.x_f.value = reference_x_final(self.model, inst)
+        self.x0.value, self.y0.value = inst.x0, inst.y0
+
+    def _build(self, objective: cp.Expression, constraints: list, outputs: dict[str, cp.Variable]) -> None:
+        self.problem = cp.Problem(cp.Minimize(objective), constraints)
+        assert self.problem.is_dpp(), f"{type(self).__name__} must be DPP"
+        cfg = self.model.config.iteration
+        self.solver = make_solver(cfg.solver, self.problem, outputs, cfg.max_solver_iterations)
+
+
+class AngularLayer(_Layer):
+    """Algorithm 1 line 6: min over theta_dd of J_theta + w_theta sum s_theta.
+
+    Decision variables: theta_dd (N,), theta, theta_d, x, y (N+1,), s_theta, s_road (N,).
+    With v = v_hat fixed, the positions are linearized about theta_hat::
+
+        x[i+1] = x[i] + v_hat[i] dt (cos th_hat[i] - sin th_hat[i] (theta[i] - th_hat[i]))
+        y[i+1] = y[i] + v_hat[i] dt (sin th_hat[i] + cos th_hat[i] (theta[i] - th_hat[i]))
+
+    Constraints: heading chain; |theta_d| <= theta_d_max; |theta_dd| <= theta_dd_max;
+    curvature |theta_d[i]| <= kappa_max v_hat[i] [paper writes v_c_hat; ours uses the predicted
+    *actual* speed, which is what the path curvature depends on — identical for actuator none
+    up to the one-step shift of the model]; collision rows with slack; road edges; trust
+    region |theta[i] - th_hat[i]| <= theta_trust, i = 1..N.
+    """
+
+    def __init__(self, model: MotionModel) -> None:
+        super().__init__(model)
+        N, dt, lim, w = self.N, self.dt, model.limits, self.w
+        self.theta0 = cp.Parameter(name="theta0")
+        self.theta_d0 = cp.Parameter(name="theta_d0")
+        self.cx = cp.Parameter(N, name="cx")  # v_hat dt (cos th_hat + sin th_hat th_hat)
+        self.sx = cp.Parameter(N, name="sx")  # v_hat dt sin th_hat
+        self.cy = cp.Parameter(N, name="cy")  # v_hat dt (sin th_hat - cos th_hat th_hat)
+        self.sy = cp.Parameter(N, name="sy")  # v_hat dt cos th_hat
+        self.curv = cp.Parameter(N, nonneg=True, name="curv")  # kappa_max v_hat[1:]
+        self.theta_hat = cp.Parameter(N, name="theta_hat")  # th_hat[1:]
+        self.trust = cp.Parameter(nonneg=True, name="theta_trust")
+        self.theta_dd = cp.Variable(N, name="theta_dd")
+        self.theta = cp.Variable(N + 1, name="theta")
+        self.theta_d = cp.Variable(N + 1, name="theta_d")
+        th, thd, tdd, x, y = self.theta, self.theta_d, self.theta_dd, self.x, self.y
+        cons = self._shared_constraints() + [
+            th[0] == self.theta0,
+            thd[0] == self.theta_d0,
+            thd[1:] == thd[:-1] + dt * tdd,
+            th[1:] == th[:-1] + dt * thd[:-1] + (dt * dt / 2.0) * tdd,
+            x[1:] == x[:-1] + self.cx - cp.multiply(self.sx, th[:-1]),
+            y[1:] == y[:-1] + self.cy + cp.multiply(self.sy, th[:-1]),
+            cp.abs(thd[1:]) <= lim.yaw_rate_max_radps,
+            cp.abs(tdd) <= lim.yaw_accel_max_radps2,
+            cp.abs(thd[1:]) <= self.curv,
+            cp.abs(th[1:] - self.theta_hat) <= self.trust,
+        ]
+        cost = self._shared_cost()
+        self._heading_cost(cost, th, thd, tdd)
+        self._build(cost.expression(), cons, {"theta_dd": tdd, "theta": th, "x": x, "y": y})
+
+    def solve(self, inst: Instance, last: Plan, trust_rad: float) -> LayerResult:
+        """One angular step about the last iterate ``last`` (its v is held fixed)."""
+        dt = self.dt
+        v, th = last.v[:-1], last.theta[:-1]
+        c, s = np.cos(th), np.sin(th)
+        self._set_shared(inst, last.x, last.y)
+        self.theta0.value, self.theta_d0.value = inst.theta0, inst.theta_d0
+        self.cx.value = v * dt * (c + s * th)
+        self.sx.value = v * dt * s
+        self.cy.value = v * dt * (s - c * th)
+        self.sy.value = v * dt * c
+        self.curv.value = self.model.limits.curvature_max_1pm * np.maximum(last.v[1:], 0.0)
+        self.theta_hat.value = last.theta[1:]
+        self.trust.value = trust_rad
+        r: SolveResult = self.solver.solve()
+        if not r.ok:
+            return LayerResult(False, r.status, np.inf, None, None, r.iterations)
+        return LayerResult(True, r.status, r.objective, last.v_c.copy(), r.values["theta_dd"], r.iterations)
+
+
+class VelocityLayer(_Layer):
+    """Algorithm 1 line 12: min over v_c of J_v + w_v sum s_v (CCP step, no trust region).
+
+    Decision variables: v_c (N,), v, x, y (N+1,), s_v, s_road (N,). With theta = theta_hat
+    fixed the model is exact and affine in the speeds::
+
+        v[i+1] = alpha v[i] + (1 - alpha) u[i],  u = [issued commands (dead time), v_c]
+        x[i+1] = x[i] + v[i] cos(th_hat[i]) dt,  y[i+1] = y[i] + v[i] sin(th_hat[i]) dt
+
+    Constraints: 0 <= v_c <= v_max, v <= v_max, a_min dt <= v[i+1] - v[i] <= a_max dt (rows
+    the commands can still influence, i >= d), curvature kappa_max v[i] >= |theta_d_hat[i]|
+    [ours: the angular layer's curvature row seen from the velocity side, so the next angular
+    layer stays feasible], CCP-linearized collision rows with slack, road edges.
+    Objective: every term of J that depends on v (speed tracking, acceleration, jerk,
+    command rate, and — through the positions — lateral tracking and the goal cost (8)).
+    """
+
+    def __init__(self, model: MotionModel) -> None:
+        super().__init__(model)
+        N, dt, lim, w = self.N, self.dt, model.limits, self.w
+        d, alpha = model.delay_steps, model.alpha
+        self.v0 = cp.Parameter(name="v0")
+        self.a0 = cp.Parameter(name="a0")
+        self.v_desired = cp.Parameter(name="v_desired")
+        self.cth = cp.Parameter(N, name="cos_theta_dt")
+        self.sth = cp.Parameter(N, name="sin_theta_dt")
+        self.v_curv = cp.Parameter(N - d, nonneg=True, name="v_curv")  # |theta_d_hat| / kappa
+        self.past = cp.Parameter(d, name="past_commands") if d > 0 else None
+        self.v_c = cp.Variable(N, name="v_c")
+        self.v = cp.Variable(N + 1, name="v")
+        v, vc, x, y = self.v, self.v_c, self.x, self.y
+        u = cp.hstack([self.past, vc[: N - d]]) if d > 0 else vc
+        acc = (v[1:] - v[:-1]) / dt
+        cons = self._shared_constraints() + [
+            v[0] == self.v0,
+            v[1:] == alpha * v[:-1] + (1.0 - alpha) * u,
+            x[1:] == x[:-1] + cp.multiply(self.cth, v[:-1]),
+            y[1:] == y[:-1] + cp.multiply(self.sth, v[:-1]),
+            vc >= 0,
+            vc <= lim.v_max_mps,
+            v[1 + d :] <= lim.v_max_mps,
+            v[1 + d :] >= self.v_curv,
+            acc[d:] >= lim.a_min_mps2,
+            acc[d:] <= lim.a_max_mps2,
+        ]
+        cost = self._shared_cost()
+        self._speed_cost(cost, v, vc, self.v_desired, self.a0)
+        self._build(cost.expression(), cons, {"v_c": vc, "v": v, "x": x, "y": y})
+
+    def solve(self, inst: Instance, last: Plan) -> LayerResult:
+        """One CCP step: collision rows linearized at the last iterate's positions."""
+        dt, d = self.dt, self.model.delay_steps
+        self._set_shared(inst, last.x, last.y)
+        self.v0.value, self.a0.value, self.v_desired.value = inst.v0, inst.a0, inst.v_desired
+        self.cth.value = np.cos(last.theta[:-1]) * dt
+        self.sth.value = np.sin(last.theta[:-1]) * dt
+        self.v_curv.value = np.abs(last.theta_d[1 + d :]) / self.model.limits.curvature_max_1pm
+        if self.past is not None:
+            self.past.value = self.model.applied_commands(last.v_c, inst.past_commands)[:d]
+        r: SolveResult = self.solver.solve()
+        if not r.ok:
+            return LayerResult(False, r.status, np.inf, None, None, r.iterations)
+        return LayerResult(True, r.status, r.objective, r.values["v_c"], last.theta_dd.copy(), r.iterations)

@@ -1,0 +1,154 @@
+"""Algorithm 1 (alternating minimization) and the receding-horizon MPC around it.
+
+:class:`AlternatingMinimization` — Babu et al., Algorithm 1:
+
+1. start from an initial guess (v_c_hat, theta_dd_hat) and its trajectory (InitialTraj: the
+   true model rolled out from the measured state);
+2. angular layer (line 6): theta_dd with v fixed, linearized, trust region on theta;
+3. velocity layer (line 12): v_c with theta_dd fixed, CCP step, no trust region;
+4. repeat until the change of both layer costs is below epsilon, or the iteration cap.
+
+[ours] "Layer cost" = the common objective J (:func:`agents.am_mpc.model.total_cost`) on the
+true model after that layer, with the true collision violation in place of the slack; the
+change is relative (:func:`agents.am_mpc.joint.converged`), compared with the same layer's
+cost one iteration earlier (the initial guess's cost for the first iteration). The final plan
+is the last velocity-layer iterate: the velocity layer uses the exact model, so its positions
+satisfy the (conservative) CCP rows exactly where the slack is zero.
+
+:class:`RecedingHorizonMPC` — warm starts and fallbacks (the paper: "initialized with the
+output of a high-level planner; subsequent iterations warm-start from the previous solution"):
+
+* first call: :meth:`MotionModel.lane_following_plan` [ours, in place of the planner];
+* later calls: the previous plan shifted by the elapsed decision steps;
+* on solver failure or a non-finite plan [ours, the documented fallback order]:
+  (1) the previous plan shifted (if one exists and is not older than the horizon), then
+  (2) braking within limits: v_c ramps down at the comfortable a_min / 2 (first-order model:
+  the command leads the speed), theta_dd steering the yaw rate to zero. Both are counted.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from agents.am_mpc.joint import JointSCP, SolveInfo, converged
+from agents.am_mpc.layers import AngularLayer, VelocityLayer, localize
+from agents.am_mpc.model import Instance, MotionModel, Plan, total_cost
+
+
+class AlternatingMinimization:
+    """Algorithm 1 on two persistent layers (each built once)."""
+
+    def __init__(self, model: MotionModel) -> None:
+        self.model = model
+        self.angular = AngularLayer(model)
+        self.velocity = VelocityLayer(model)
+
+    def solve(self, inst: Instance, guess: Plan) -> tuple[Plan, SolveInfo]:
+        """Plan from ``guess`` (its controls, re-simulated from ``inst``); plan in inst's frame."""
+        t0 = time.perf_counter()
+        m, it = self.model, self.model.config.iteration
+        local = localize(inst)
+        plan = m.rollout(local, guess.v_c, guess.theta_dd)
+        j0 = total_cost(m, local, plan)
+        info = SolveInfo(ok=True, status="solved", costs=[j0])
+        j_theta_prev = j_v_prev = j0
+        for _ in range(it.max_iterations):
+            ra = self.angular.solve(local, plan, it.heading_trust_rad)
+            info.qp_solves += 1
+            info.qp_iterations += ra.qp_iterations
+            if not ra.ok:
+                info.ok, info.status = False, f"angular: {ra.status}"
+                break
+            plan = m.rollout(local, plan.v_c, ra.theta_dd)
+            j_theta = total_cost(m, local, plan)
+            rv = self.velocity.solve(local, plan)
+            info.qp_solves += 1
+            info.qp_iterations += rv.qp_iterations
+            if not rv.ok:
+                info.ok, info.status = False, f"velocity: {rv.status}"
+                break
+            plan = m.rollout(local, rv.v_c, plan.theta_dd)
+            j_v = total_cost(m, local, plan)
+            info.iterations += 1
+            info.costs += [j_theta, j_v]
+            done = converged(j_theta_prev, j_theta, it.epsilon) and converged(j_v_prev, j_v, it.epsilon)
+            j_theta_prev, j_v_prev = j_theta, j_v
+            if done:
+                break
+        info.cost = info.costs[-1] if info.ok else float("inf")
+        info.solve_time_s = time.perf_counter() - t0
+        return m.rollout(inst, plan.v_c, plan.theta_dd), info
+
+
+def make_solver(model: MotionModel) -> AlternatingMinimization | JointSCP:
+    """The solver named by ``config.method`` (``am`` or ``joint``)."""
+    return JointSCP(model) if model.config.method == "joint" else AlternatingMinimization(model)
+
+
+class RecedingHorizonMPC:
+    """One solver, warm starts, fallbacks and counters."""
+
+    def __init__(self, model: MotionModel) -> None:
+        self.model = model
+        self.solver = make_solver(model)
+        self.previous: Plan | None = None
+        self.previous_age = 0  # decision steps since ``previous`` was planned
+        self.counts = {"solves": 0, "iterations": 0, "solver_failures": 0, "fallbacks": 0,
+                       "fallback_shifted": 0, "fallback_braking": 0}
+        self.last_info: SolveInfo | None = None
+
+    def reset(self) -> None:
+        self.previous, self.previous_age = None, 0
+
+    def initial_guess(self, inst: Instance, steps: int) -> Plan:
+        if self.previous is None:
+            return self.model.lane_following_plan(inst)
+        return self.model.shifted(self.previous, inst, steps)
+
+    def plan(self, inst: Instance, steps_since_last: int = 1) -> tuple[Plan, str]:
+        """A plan for ``inst``; returns (plan, source) with source in
+        ``"solved" | "fallback_shifted" | "fallback_braking"``; never raises for solver trouble."""
+        self.counts["solves"] += 1
+        self.previous_age += steps_since_last
+        try:
+            guess = self.initial_guess(inst, self.previous_age)
+            plan, info = self.solver.solve(inst, guess)
+            ok = info.ok and _finite(plan)
+        except (ArithmeticError, ValueError) as exc:  # e.g. NaN in the data: treat as failure
+            info = SolveInfo(ok=False, status=f"error: {exc}")
+            plan, ok = None, False
+        self.last_info = info
+        self.counts["iterations"] += info.iterations
+        if ok:
+            self.previous, self.previous_age = plan, 0
+            return plan, "solved"
+        self.counts["solver_failures"] += 1
+        self.counts["fallbacks"] += 1
+        if self.previous is not None and self.previous_age < self.model.N:
+            self.counts["fallback_shifted"] += 1
+            return self.model.shifted(self.previous, inst, self.previous_age), "fallback_shifted"
+        self.counts["fallback_braking"] += 1
+        return braking_plan(self.model, inst), "fallback_braking"
+
+
+def braking_plan(model: MotionModel, inst: Instance) -> Plan:
+    """Fallback (2): brake at a_min / 2 [ours: firm but within limits] to a stop, yaw rate to 0."""
+    dt, lim = model.dt, model.limits
+    decel = 0.5 * lim.a_min_mps2
+    v0 = float(np.clip(inst.v0, 0.0, lim.v_max_mps))
+    v_c = np.maximum(0.0, v0 + decel * dt * np.arange(1, model.N + 1))
+    theta_dd = np.zeros(model.N)
+    rate = inst.theta_d0
+    for i in range(model.N):
+        theta_dd[i] = float(np.clip(-rate / dt, -lim.yaw_accel_max_radps2, lim.yaw_accel_max_radps2))
+        rate += theta_dd[i] * dt
+    return model.rollout(inst, v_c, theta_dd)
+
+
+def _finite(plan: Plan) -> bool:
+    return bool(np.all(np.isfinite(plan.v_c)) and np.all(np.isfinite(plan.theta_dd)))
+
+
+__all__ = ["AlternatingMinimization", "RecedingHorizonMPC", "braking_plan", "make_solver", "localize"]
