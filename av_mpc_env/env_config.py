@@ -157,7 +157,7 @@ class RandomRange:
 class RenderConfig:
     screen_width: int = spec(900, lo=100, hi=4000)
     screen_height: int = spec(200, lo=50, hi=4000)
-    scaling: float = spec(5.0, lo=0.5, hi=50.0)
+    scaling: float = spec(6.0, lo=0.5, hi=50.0, doc="pixels per metre")
     centering_position: tuple[float, float] = spec((0.35, 0.5), lo=0.0, hi=1.0)
 
 

@@ -48,20 +48,27 @@ class SceneObservation(ObservationType):
         self.env: "ScenarioEnv" = env
 
     def space(self) -> spaces.Dict:
+        """Finite physical bounds per field (a crash's deceleration fits in +-100 m/s^2)."""
         cfg = self.env.cfg
         V, L = cfg.observation.vehicles_count, cfg.road.lanes
-
-        def box(*shape: int) -> spaces.Box:
-            return spaces.Box(-np.inf, np.inf, shape=shape, dtype=np.float64)
-
+        x = (-2000.0, cfg.road.length_m + 2000.0)
+        y = (-50.0, L * cfg.road.lane_width_m + 50.0)
+        heading, size, lane = (-np.pi, np.pi), (0.0, 50.0), (0.0, L - 1.0)
+        speed, accel = (0.0, 100.0), (-100.0, 100.0)
+        ego = {"x_m": x, "y_m": y, "heading_rad": heading, "speed_mps": speed, "accel_mps2": accel,
+               "steering_rad": (-np.pi / 2, np.pi / 2), "yaw_rate_radps": (-20.0, 20.0),
+               "accel_command_mps2": accel, "lane": lane, "length_m": size, "width_m": size}
+        veh = {"presence": (0.0, 1.0), "x_m": x, "y_m": y, "heading_rad": heading, "speed_mps": speed,
+               "accel_mps2": accel, "lane": lane, "length_m": size, "width_m": size}
+        veh_lo, veh_hi = _bounds(VEHICLE_FIELDS, veh)
         return spaces.Dict(
             {
-                "ego": box(len(EGO_FIELDS)),
-                "vehicles": box(V, len(VEHICLE_FIELDS)),
-                "lanes": box(L, len(LANE_FIELDS)),
-                "stop_line": box(len(STOP_LINE_FIELDS)),
-                "task": box(len(TASK_FIELDS)),
-                "time": box(1),
+                "ego": _box(*_bounds(EGO_FIELDS, ego)),
+                "vehicles": _box(np.tile(veh_lo, (V, 1)), np.tile(veh_hi, (V, 1))),
+                "lanes": _box(np.tile([-50.0, 0.0, 0.0], (L, 1)), np.tile([y[1], 20.0, 100.0], (L, 1))),
+                "stop_line": _box(np.array([0.0, x[0], 0.0]), np.array([1.0, x[1], 1.0])),
+                "task": _box(np.array([0.0, -1.0, 0.0]), np.array([L - 1.0, L - 1.0, 100.0])),
+                "time": _box(np.zeros(1), np.array([cfg.duration_s + 10.0])),
             }
         )
 
@@ -73,7 +80,7 @@ class SceneObservation(ObservationType):
             [
                 ego.position[0],
                 ego.position[1],
-                ego.heading,
+                _wrap(ego.heading),
                 ego.speed,
                 ego.accel_mps2,
                 ego.steering_rad,
@@ -87,7 +94,7 @@ class SceneObservation(ObservationType):
         )
         vehicles = np.zeros((cfg.observation.vehicles_count, len(VEHICLE_FIELDS)))
         for row, v in zip(vehicles, env.nearby_vehicles()):
-            row[:] = (1.0, v.position[0], v.position[1], v.heading, v.speed,
+            row[:] = (1.0, v.position[0], v.position[1], _wrap(v.heading), v.speed,
                       getattr(v, "accel_mps2", 0.0), env.lane_of(v.position[1]), v.LENGTH, v.WIDTH)
         return {
             "ego": ego_row,
@@ -99,6 +106,19 @@ class SceneObservation(ObservationType):
             "task": np.array(env.task_row(), dtype=np.float64),
             "time": np.array([env.time_s], dtype=np.float64),
         }
+
+
+def _bounds(fields: tuple[str, ...], table: dict[str, tuple[float, float]]) -> tuple[np.ndarray, np.ndarray]:
+    return np.array([table[f][0] for f in fields]), np.array([table[f][1] for f in fields])
+
+
+def _box(low: np.ndarray, high: np.ndarray) -> spaces.Box:
+    return spaces.Box(np.asarray(low, dtype=np.float64), np.asarray(high, dtype=np.float64), dtype=np.float64)
+
+
+def _wrap(angle_rad: float) -> float:
+    """Angle wrapped to [-pi, pi)."""
+    return (angle_rad + np.pi) % (2 * np.pi) - np.pi
 
 
 class KinematicsObservation(ObservationType):

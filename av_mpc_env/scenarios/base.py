@@ -34,6 +34,8 @@ from av_mpc_env.observations import BothObservation, KinematicsObservation, Scen
 from av_mpc_env.rendering import ScenarioViewer
 from av_mpc_env.vehicles import LaggedIDMVehicle, LaggedVehicle, ScriptedVehicle
 
+EGO_COLOR = (50, 200, 0)  # highway-env's ego green
+SCRIPTED_COLOR = (230, 140, 0)  # scripted vehicles in orange; IDM traffic stays blue
 #: Lanes start behind the ego so that vehicles approaching from behind are on the road.
 _ROAD_START_X_M = -300.0
 
@@ -191,6 +193,7 @@ class ScenarioEnv(AbstractEnv):
             steering=SteeringActuator(c.ego.steering, dt) if c.action.lateral else None,
             lane_keeping=lane_keeping,
         )
+        ego.color = EGO_COLOR
         self.road.vehicles.append(ego)
         self.vehicle = ego
 
@@ -212,6 +215,7 @@ class ScenarioEnv(AbstractEnv):
                 stop_at_x_m=spec.stop_at_x_m,
                 stop_decel_mps2=spec.stop_decel_mps2,
             )
+            v.color = SCRIPTED_COLOR
             self.road.vehicles.append(v)
 
     def _create_traffic(self) -> None:

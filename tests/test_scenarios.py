@@ -1,0 +1,143 @@
+"""Every scenario: gymnasium API contract, determinism, rendering, solvability."""
+
+from __future__ import annotations
+
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import agents
+import av_mpc_env
+from tests.helpers import cc_policy
+
+SCENARIOS = av_mpc_env.SCENARIO_NAMES
+
+
+@pytest.mark.parametrize("obs_type", ["kinematics", "scene", "both"])
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_env_checker_passes(scenario: str, obs_type: str) -> None:
+    env = gym.make(av_mpc_env.env_id(scenario), config={"observation": {"type": obs_type}})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # any checker warning fails the test
+        check_env(env.unwrapped, skip_render_check=True)
+
+
+def _run_follower(scenario: str, seed: int = 0, randomized: bool = False, **config):
+    env = gym.make(av_mpc_env.env_id(scenario, randomized), config={"observation": {"type": "both"}, **config})
+    agent = agents.make_agent("idm-follower")
+    obs, info = env.reset(seed=seed)
+    agent.reset(env.observation_space, env.action_space, info)
+    observations = [obs]
+    while True:
+        obs, _, terminated, truncated, info = env.step(agent.act(obs["scene"]))
+        observations.append(obs)
+        if terminated or truncated:
+            return info, observations
+
+
+@pytest.mark.parametrize("randomized", [False, True])
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_same_seed_same_episode(scenario: str, randomized: bool) -> None:
+    info_a, obs_a = _run_follower(scenario, seed=3, randomized=randomized)
+    info_b, obs_b = _run_follower(scenario, seed=3, randomized=randomized)
+    assert info_a["episode_metrics"] == info_b["episode_metrics"]
+    assert len(obs_a) == len(obs_b)
+    for a, b in zip(obs_a, obs_b):
+        np.testing.assert_array_equal(a["kinematics"], b["kinematics"])
+        for key in a["scene"]:
+            np.testing.assert_array_equal(a["scene"][key], b["scene"][key])
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_randomized_variant_draws_from_the_seed(scenario: str) -> None:
+    env = gym.make(av_mpc_env.env_id(scenario, randomized=True))
+    draws = []
+    for seed in (0, 1):
+        env.reset(seed=seed)
+        draws.append(av_mpc_env.config.to_dict(env.unwrapped.cfg))
+    assert draws[0] != draws[1]
+    env.reset(seed=0)
+    assert av_mpc_env.config.to_dict(env.unwrapped.cfg) == draws[0]
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_idm_follower_solves_the_default_scenario(scenario: str) -> None:
+    info, _ = _run_follower(scenario)
+    m = info["episode_metrics"]
+    assert m["collision"] == 0.0
+    assert m["stop_line_overrun_m"] == 0.0
+    assert not info["crashed"]
+    assert m["distance_m"] > 50.0
+    assert set(m) == set(av_mpc_env.METRIC_NAMES)
+    assert all(np.isfinite(v) for v in m.values())
+
+
+def test_lane_change_and_overtaking_tasks_are_performed() -> None:
+    _, obs = _run_follower("lane-change")
+    assert av_mpc_env.SceneView(obs[-1]).ego("lane") == 2
+    _, obs = _run_follower("overtaking")
+    lanes = [av_mpc_env.SceneView(o).ego("lane") for o in obs]
+    assert 1 in lanes and lanes[-1] == 0  # went out to lane 1 and came back
+    view = av_mpc_env.SceneView(obs[-1])
+    slow_leader_x = 60.0 + 12.0 * 25.0  # its scripted constant-speed position at the end
+    assert view.ego("x_m") > slow_leader_x + 20.0  # passed it
+
+
+def test_cut_in_needs_more_than_comfort_and_less_than_hard_braking() -> None:
+    """From the moment the cut-in vehicle overlaps the ego lane (ego on its CC plan), stopping
+    5 m behind it needs a constant deceleration in (0.981, 1.96) m/s^2: default and draws."""
+    for seed, randomized in [(0, False)] + [(s, True) for s in range(8)]:
+        env = gym.make(av_mpc_env.env_id("cut-in", randomized))
+        base = env.unwrapped
+        obs, _ = env.reset(seed=seed)
+        policy = cc_policy(env)
+        while np.isnan(base.gaps()[0]):
+            obs, *_ = env.step(policy(obs))
+        ego, cut_in = base.vehicle, base.cfg.vehicles[0]
+        room = (cut_in.stop_at_x_m - 5.0 - 5.0) - (ego.position[0] + ego.LENGTH / 2)
+        needed = ego.speed**2 / (2 * room)
+        assert 0.981 * 1.3 < needed < 1.96 * 0.85, (seed, randomized, needed)
+        assert base.time_s > 10.0  # the ego is already on its CC deceleration
+
+
+def test_cut_in_default_is_the_papers_setting() -> None:
+    cfg = av_mpc_env.load_scenario_config("cut-in")
+    assert cfg.ego.speed_mps == pytest.approx(40 / 3.6, abs=0.01)
+    assert cfg.stop_line.enabled and cfg.stop_line.red
+    assert cfg.vehicles[0].stop_decel_mps2 == pytest.approx(-1.47)
+    assert cfg.metrics.hard_accel_mps2 == (-1.96, 1.471)
+    assert cfg.metrics.comfort_accel_mps2 == (-0.981, 0.981)
+    assert cfg.metrics.comfort_jerk_mps3 == (-1.25, 0.909)
+    assert cfg.simulation_frequency == 50 and cfg.policy_frequency == 10
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_rgb_frames_show_road_vehicles_and_stop_line(scenario: str) -> None:
+    env = gym.make(av_mpc_env.env_id(scenario), render_mode="rgb_array", config={"observation": {"type": "scene"}})
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.ndim == 3 and frame.shape[2] == 3 and frame.dtype == np.uint8
+    assert frame.std() > 5.0  # not blank
+    ego_green = np.all(frame == (50, 200, 0), axis=-1).sum()
+    assert ego_green > 20  # the ego is drawn
+    scripted = np.all(frame == (230, 140, 0), axis=-1).sum()
+    assert scripted > 0 or scenario == "stop-line"
+    base = env.unwrapped
+    if base.cfg.stop_line.enabled:
+        # drive to within sight of the line, then look for its red marking
+        env.unwrapped.vehicle.position[0] = base.cfg.stop_line.x_m - 60.0
+        frame = env.render()
+        assert np.all(frame == (220, 30, 30), axis=-1).sum() > 20
+
+
+def test_subprocess_vector_env_with_module_id() -> None:
+    envs = gym.vector.AsyncVectorEnv([lambda: gym.make("av_mpc_env:av_mpc_env/cut-in-v0") for _ in range(2)])
+    obs, _ = envs.reset(seed=0)
+    assert obs.shape[0] == 2
+    obs, *_ = envs.step(np.zeros((2, 2), dtype=np.float32))
+    envs.close()
+    env = gym.make("av_mpc_env:av_mpc_env/stop-line-randomized-v0")
+    assert env.unwrapped.base_cfg.randomized

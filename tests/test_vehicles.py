@@ -1,0 +1,79 @@
+"""Vehicles in the loop: lag, no reversing, scripted lane changes, collisions."""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import av_mpc_env
+from tests.helpers import run_episode
+
+
+def _make(scenario: str = "leader-braking", **config) -> gym.Env:
+    return gym.make(av_mpc_env.env_id(scenario), config=config)
+
+
+@pytest.mark.parametrize("tau", [0.3, 0.5, 1.0])
+def test_lag_is_in_the_loop(tau: float) -> None:
+    """After a step command the ego's realised acceleration follows tau within 5 %."""
+    env = _make(ego={"actuator": {"model": "first_order", "tau_s": tau}}, vehicles=[])
+    env.reset(seed=0)
+    ego = env.unwrapped.vehicle
+    action = env.unwrapped.action_scale.to_action(-2.0, 0.0)
+    steps = int(round(tau * 10))  # decision steps of 0.1 s
+    for _ in range(steps):
+        env.step(action)
+    expected = -2.0 * (1 - math.exp(-steps * 0.1 / tau))
+    assert ego.accel_mps2 == pytest.approx(expected, rel=0.05)
+
+
+def test_no_vehicle_reverses_when_braking_to_a_stop() -> None:
+    env = _make(vehicles=[{"lane": 1, "x_m": 30.0, "speed_mps": 5.0, "timeline": [{"t_s": 0.0, "accel_mps2": -6.0}]}],
+                observation={"type": "scene"})
+    brake = env.unwrapped.action_scale.to_action(-6.0, 0.0)
+    info, observations = run_episode(env, lambda obs: brake)
+    speeds = [o["ego"][3] for o in observations] + [o["vehicles"][0][4] for o in observations]
+    assert min(speeds) == 0.0
+    assert all(s >= 0.0 for s in speeds)
+    assert info["episode_metrics"]["distance_m"] > 0.0
+    xs = [o["ego"][0] for o in observations]
+    assert all(b >= a for a, b in zip(xs, xs[1:]))  # never moves backwards
+
+
+def test_scripted_cut_in_completes_its_lane_change() -> None:
+    env = gym.make("av_mpc_env/cut-in-v0", config={"observation": {"type": "scene"}})
+    base = env.unwrapped
+    hold = base.action_scale.to_action(0.0, 0.0)
+    env.reset(seed=0)
+    cut_in = base.road.vehicles[1]
+    while base.time_s < 16.0:
+        env.step(hold if base.time_s < 9 else base.action_scale.to_action(-6.0, 0.0))
+    assert base.lane_of(cut_in.position[1]) == 0
+    assert abs(cut_in.position[1]) < 0.2  # centred in the ego lane
+    assert abs(cut_in.heading) < 0.02
+
+
+def test_collision_is_detected_and_reported() -> None:
+    env = _make()  # leader brakes to 8 m/s, the ego keeps full throttle
+    go = env.unwrapped.action_scale.to_action(4.0, 0.0)
+    info, _ = run_episode(env, lambda obs: go)
+    assert info["crashed"] is True
+    m = info["episode_metrics"]
+    assert m["collision"] == 1.0
+    assert m["min_front_gap_m"] <= 0.05
+    assert env.unwrapped.decision_steps < env.unwrapped.cfg.max_decisions  # terminated early
+
+
+def test_ego_state_is_readable_on_the_vehicle_and_in_the_scene() -> None:
+    env = _make(observation={"type": "scene"})
+    env.reset(seed=0)
+    obs, *_ = env.step(env.unwrapped.action_scale.to_action(1.0, 0.0))
+    ego = env.unwrapped.vehicle
+    view = av_mpc_env.SceneView(obs)
+    assert view.ego("accel_mps2") == pytest.approx(ego.accel_mps2)
+    assert view.ego("accel_command_mps2") == pytest.approx(ego.actuator.command) == pytest.approx(1.0)
+    assert 0.0 < ego.actuator.accel_mps2 < 1.0  # lagging behind the command
+    assert np.isfinite(view.ego("yaw_rate_radps"))
