@@ -103,18 +103,40 @@ class SpeedShapingAgent:
         c = self.cfg.mpc
         ref = build_reference(view, self.t_grid, self.cfg.reference, c.a_s_min_mps2)
         a0 = view.ego("accel_mps2")
-        x0 = np.array([0.0, max(view.ego("speed_mps"), 0.0), a0])
+        v0 = max(view.ego("speed_mps"), 0.0)
+        # A car that stops within the first horizon step is then held at v = 0: the model's
+        # initial deceleration is at most what reaches v = 0 at t = dt_h (else (9) is
+        # infeasible for the triple integrator right before every stop).
+        x0 = np.array([0.0, v0, max(a0, -v0 / c.dt_h)])
         x_ref = np.vstack([ref.d_t, ref.v_t, ref.a_t])
-        sol = self.mpc.solve(x0, x_ref, ref.d_bar[1:], ref.v_bar[1:])
+        sol = self.mpc.solve(x0, x_ref, self._distance_limit(ref, x0), ref.v_bar[1:])
         self.n_solves += 1
         self.solve_ms.append(1e3 * sol.solve_time_s)
         self.last_reference, self.last_solution = ref, sol
         if sol.ok and sol.u is not None:
             self._plan = Plan(x0, sol.u.copy(), self._step, view.ego("x_m"))
-            a_plan, _ = plan_accel_at(a0, sol.u, c.dt_h, self.dt)
+            a_plan, _ = plan_accel_at(x0[2], sol.u, c.dt_h, self.dt)
             return lag_compensated_command(a0, a_plan, self.dt, self.cfg.actuator_tau_s)
         self.n_failures += 1
         return self._fallback(view, ref, a0)
+
+    def _distance_limit(self, ref: Reference, x0: np.ndarray) -> np.ndarray:
+        """``d_bar[1..N]`` for (8), admitting the unavoidable creep at standstill.
+
+        Stopping behind a limit the target also rests at, the car reaches it at a few mm/s
+        with a lagged acceleration; on the 0.23 s grid the model cannot stop within those
+        millimetres and (8) would be infeasible at rest. Below ``standstill_speed_mps`` the
+        limit is at least the stopping distance with the hard limits (time to ramp the
+        acceleration to ``a_min`` at ``u_min`` plus one horizon step, then ``v^2 / 2|a_min|``):
+        under 0.4 m at 0.5 m/s, 0 at rest. At speed (8) is never relaxed.
+        """
+        d_bar = ref.d_bar[1:]
+        v0, a0 = float(x0[1]), float(x0[2])
+        if v0 > self.cfg.standstill_speed_mps:
+            return d_bar
+        c = self.cfg.mpc
+        t_ramp = (max(a0, 0.0) - c.a_min_mps2) / -c.u_min_mps3 + c.dt_h
+        return np.maximum(d_bar, v0 * t_ramp + v0 * v0 / (-2.0 * c.a_min_mps2))
 
     def _fallback(self, view: SceneView, ref: Reference, a0: float) -> float:
         """Shifted previous plan if it is recent and still safe, else ``a_min`` (see module doc)."""

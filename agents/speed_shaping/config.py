@@ -107,6 +107,9 @@ class SpeedShapingConfig:
         10, lo=0, hi=1000, doc="a previous plan older than this many decisions is not reused"
     )
     lane_keeping: bool = spec(True, doc="steer to the current lane centre when the action has steering")
+    standstill_speed_mps: float = spec(
+        0.5, lo=0.0, hi=5.0, doc="below this speed the distance limit admits the unavoidable creep (not in the paper)"
+    )
 
 
 @dataclass(frozen=True)

@@ -125,7 +125,12 @@ class SpeedShapingMPC:
         self.v_bar.value = np.asarray(v_bar, float)
 
     def solve(self, x0: np.ndarray, x_ref: np.ndarray, d_bar: np.ndarray, v_bar: np.ndarray) -> MPCSolution:
-        """Solve with the configured backend; never raises on solver failure (``ok=False``)."""
+        """Solve with the configured backend; never raises on solver failure (``ok=False``).
+
+        Non-finite inputs (a broken observation) are a failed solve too, not an exception.
+        """
+        if not all(np.all(np.isfinite(np.asarray(v, float))) for v in (x0, x_ref, d_bar, v_bar)):
+            return MPCSolution(False, "non-finite parameters", None, None, None, None, np.inf, 0.0)
         self.set_parameters(x0, x_ref, d_bar, v_bar)
         if self.fast is not None:
             return self._solve_fast()

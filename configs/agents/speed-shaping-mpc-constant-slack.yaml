@@ -36,3 +36,4 @@ reference:
 actuator_tau_s: 0.5         # lag of the ego's acceleration actuator to compensate; 0 disables
 fallback_max_age_steps: 10
 lane_keeping: true
+standstill_speed_mps: 0.5    # below it, (8) admits the unavoidable creep of a stopping car (see agent.py)
