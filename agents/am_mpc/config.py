@@ -24,6 +24,7 @@ __all__ = [
     "LimitsConfig",
     "ObstacleConfig",
     "SysIdConfig",
+    "TaskConfig",
     "load_am_config",
 ]
 
@@ -113,10 +114,23 @@ class IterationConfig:
 class SysIdConfig:
     """Step-response identification of the env's actuator (:mod:`agents.am_mpc.sysid`)."""
 
-    initial_speed_mps: float = spec(15.0, lo=0.0, hi=40.0)
-    step_mps: float = spec(3.0, lo=0.1, hi=15.0)
+    step_mps: float = spec(0.5, lo=0.05, hi=15.0, doc='small: stay below the accel saturation')
     settle_steps: int = spec(30, lo=0, hi=500)
     record_steps: int = spec(40, lo=5, hi=500)
+    env_id: str | None = spec(None, doc="env to copy for identification (else info['env_id'])")
+    env_config: Any = spec(None, doc="config overrides of that env (else info['env_config'])")
+    seed: int = spec(0, lo=0)
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """When to come back after an overtake [ours; the task only names the two lanes]: once the
+    ego has reached ``target_lane``, it targets ``return_lane`` as soon as no vehicle in that
+    lane is within [-clear_behind, +clear_ahead] of the ego (bumper-agnostic centre distance)."""
+
+    return_clear_behind_m: float = spec(15.0, lo=0.0, hi=200.0)
+    return_clear_ahead_m: float = spec(30.0, lo=0.0, hi=200.0)
+    reached_tolerance_m: float = spec(1.0, lo=0.0, lo_open=True, hi=4.0)
 
 
 @dataclass(frozen=True)
@@ -133,6 +147,7 @@ class AMConfig:
     obstacles: ObstacleConfig = field(default_factory=ObstacleConfig)
     iteration: IterationConfig = field(default_factory=IterationConfig)
     sysid: SysIdConfig = field(default_factory=SysIdConfig)
+    task: TaskConfig = field(default_factory=TaskConfig)
 
     def validate(self, where: str) -> None:
         if self.actuator.dead_time_s >= self.horizon * self.dt_s:

@@ -1,0 +1,264 @@
+"""AM-MPC agents on the av_mpc_env ``scene`` observation.
+
+Registered agents (``agents/__init__.py``):
+
+* ``am-mpc`` — Algorithm 1 with the identified first-order actuator model (the paper's
+  proposal, eq. 3);
+* ``am-mpc-no-actuator`` — Algorithm 1 with no actuator model, v[i+1] = v_c[i] (the
+  paper's conventional baseline, eq. 2, piecewise-constant acceleration);
+* ``joint-mpc`` — the joint SCP baseline (:mod:`agents.am_mpc.joint`) with the same model
+  as ``am-mpc``.
+
+Per decision step (:meth:`AMAgent.act`) [ours where the paper is silent]:
+
+1. the scene gives the ego state (x, y, heading, speed, realised acceleration, yaw rate),
+   the lanes (road edges = outer lane borders minus half the ego width), the task
+   (``target_lane``, ``return_lane``, ``desired_speed_mps``) and the other vehicles;
+2. obstacles: the ``max_count`` nearest present vehicles within ``range_m`` (centre
+   distance), predicted at constant velocity (or constant acceleration, speed >= 0), each an
+   ellipse with semi-axes A = sqrt(2) (L_ego + L_j) / 2 + margin_long + headway v_follower
+   and B = sqrt(2) (W_ego + W_j) / 2 + margin_lat (sqrt(2): the smallest axis-aligned ellipse
+   of that aspect ratio containing the Minkowski sum of the two rectangles; the follower is the
+   ego for a vehicle ahead, the vehicle itself for one behind);
+3. the MPC plans (warm start / fallbacks, :class:`~agents.am_mpc.mpc.RecedingHorizonMPC`);
+4. the action: longitudinal = v_c[0] in velocity mode; in acceleration mode the planned
+   acceleration of the first step (v[1] - v[0]) / dt; steering = the bicycle-model inversion
+   :func:`agents.lateral.steering_for_yaw_rate` of the planned yaw rate theta_d[1] at the
+   measured speed.
+
+Actuator identification (``actuator.model: identified``): at the first :meth:`reset` the agent
+builds a copy of the env — id from ``sysid.env_id`` or ``info["env_id"]``, overrides from
+``sysid.env_config`` or ``info["env_config"]`` — and fits tau and the dead time to a step
+response (:mod:`agents.am_mpc.sysid`). Without an env id it uses ``actuator.tau_s`` and reports
+``actuator_identified = 0`` in :meth:`stats`; :meth:`identify` can also be called explicitly.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from av_mpc_env.action_scale import ActionScale
+from av_mpc_env.scene import SceneView
+
+from agents.am_mpc.config import AMConfig, load_am_config
+from agents.am_mpc.model import Instance, MotionModel, Obstacles
+from agents.am_mpc.mpc import RecedingHorizonMPC
+from agents.am_mpc.sysid import ActuatorFit, identify_actuator
+from agents.lateral import steering_for_yaw_rate
+
+
+class AMAgent:
+    """A receding-horizon AM (or joint) MPC acting through the common action space."""
+
+    observation = "scene"
+
+    def __init__(self, config: AMConfig) -> None:
+        self.config = config
+        self.name = config.name
+        self.fit: ActuatorFit | None = None
+        self.model = MotionModel(config)
+        self.mpc: RecedingHorizonMPC | None = None
+        self.scale: ActionScale | None = None
+        self.decision_steps = 1
+        self.step_times_s: list[float] = []
+        self.qp_solves: list[int] = []
+        self.sources: dict[str, int] = {}
+        self._issued: deque[float] = deque(maxlen=max(1, self.model.delay_steps))
+        self._reached_target = False
+        self.last_plan = None
+
+    # ------------------------------------------------------------------ set-up
+    def identify(self, env_id: str, env_config: dict[str, Any] | None = None) -> ActuatorFit:
+        """Identify the actuator on a copy of ``env_id`` and rebuild the model with it."""
+        fit = identify_actuator(env_id, env_config, self.config.sysid, self.config.sysid.seed)
+        self.fit = fit
+        self.model = self.model.with_actuator(fit.tau_s, fit.dead_time_s)
+        self.mpc = None  # the layers depend on alpha and the delay: rebuild once
+        return fit
+
+    def reset(self, observation_space: gym.Space, action_space: gym.Space, info: dict) -> None:
+        self.scale = ActionScale.from_info(info)
+        dt = float(info.get("dt_s", self.config.dt_s))
+        self.decision_steps = max(1, int(round(dt / self.config.dt_s)))
+        if self.config.actuator.model == "identified" and self.fit is None:
+            env_id = self.config.sysid.env_id or info.get("env_id")
+            env_config = self.config.sysid.env_config or info.get("env_config")
+            if env_id:
+                try:
+                    self.identify(env_id, env_config)
+                except Exception:  # identification is best effort; keep the configured tau
+                    self.fit = None
+        if self.mpc is None:
+            self.mpc = RecedingHorizonMPC(self.model)
+        self.mpc.reset()
+        self._issued = deque(maxlen=max(1, self.model.delay_steps))
+        self._reached_target = False
+        self.last_plan = None
+
+    # ------------------------------------------------------------------ acting
+    def act(self, obs: Any) -> np.ndarray:
+        """Plan and return the first command, float32 in the action space."""
+        t0 = time.perf_counter()
+        if self.mpc is None or self.scale is None:
+            raise RuntimeError("call reset() before act()")
+        view = SceneView(obs)
+        try:
+            inst = self.instance(view)
+            plan, source = self.mpc.plan(inst, self.decision_steps)
+        except (ArithmeticError, ValueError, IndexError) as exc:  # malformed obs: brake, don't raise
+            inst, plan, source = None, None, f"fallback_error:{type(exc).__name__}"
+        self.sources[source] = self.sources.get(source, 0) + 1
+        action = self._action(view, plan)
+        self.last_plan = plan
+        if self.mpc.last_info is not None:
+            self.qp_solves.append(self.mpc.last_info.qp_solves)
+        self.step_times_s.append(time.perf_counter() - t0)
+        return action
+
+    def _action(self, view: SceneView, plan) -> np.ndarray:
+        scale, lim, dt = self.scale, self.model.limits, self.model.dt
+        v_now = view.ego("speed_mps")
+        if plan is None:  # last resort: brake within limits, wheels straight
+            lon = max(0.0, v_now + 0.5 * lim.a_min_mps2 * dt) if scale.mode == "velocity" else 0.5 * lim.a_min_mps2
+            return scale.to_action(lon, 0.0) if scale.lateral else scale.to_action(lon)
+        if scale.mode == "velocity":
+            lon = float(plan.v_c[0])
+        else:
+            lon = float(np.clip((plan.v[1] - plan.v[0]) / dt, lim.a_min_mps2, lim.a_max_mps2))
+        self._issued.append(float(plan.v_c[0]))
+        if not scale.lateral:
+            return scale.to_action(lon)
+        steer = steering_for_yaw_rate(float(plan.theta_d[1]), v_now, view.ego("length_m"), scale.max_steering_rad)
+        return scale.to_action(lon, steer)
+
+    # ------------------------------------------------------------------ scene -> instance
+    def target_lane(self, view: SceneView) -> int:
+        """task.target_lane, then task.return_lane once the return lane is clear (overtake)."""
+        target = int(round(view.task("target_lane")))
+        ret = int(round(view.task("return_lane")))
+        centres = view.lane("center_y_m")
+        if abs(view.ego("y_m") - centres[target]) < self.config.task.reached_tolerance_m:
+            self._reached_target = True
+        if ret < 0 or ret == target or not self._reached_target:
+            return target
+        t = self.config.task
+        dx = view.vehicles("x_m") - view.ego("x_m")
+        in_lane = np.round(view.vehicles("lane")).astype(int) == ret
+        blocked = np.any(in_lane & (dx > -t.return_clear_behind_m) & (dx < t.return_clear_ahead_m))
+        return target if blocked else ret
+
+    def instance(self, view: SceneView) -> Instance:
+        """The MPC problem of this decision step (measured state, task, obstacles)."""
+        lim, N, dt = self.model.limits, self.model.N, self.model.dt
+        v0 = float(np.clip(view.ego("speed_mps"), 0.0, lim.v_max_mps))
+        # The plan starts from a state inside the bounds (a measured yaw rate slightly beyond
+        # kappa v or the yaw-rate bound would make the first rows infeasible).
+        rate_cap = min(lim.yaw_rate_max_radps, lim.curvature_max_1pm * v0)
+        theta_d0 = float(np.clip(view.ego("yaw_rate_radps"), -rate_cap, rate_cap))
+        centres, widths = view.lane("center_y_m"), view.lane("width_m")
+        half_w = view.ego("width_m") / 2.0 + self.config.obstacles.road_margin_m
+        y_min = float(np.min(centres - widths / 2.0)) + half_w
+        y_max = float(np.max(centres + widths / 2.0)) - half_w
+        lane = self.target_lane(view)
+        d = self.model.delay_steps
+        past = np.array(list(self._issued)[-d:], float) if d > 0 and len(self._issued) >= d else np.full(d, v0)
+        return Instance(
+            x0=view.ego("x_m"),
+            y0=view.ego("y_m"),
+            theta0=view.ego("heading_rad"),
+            theta_d0=theta_d0,
+            v0=v0,
+            a0=view.ego("accel_mps2"),
+            y_target=float(centres[lane]),
+            v_desired=float(min(view.task("desired_speed_mps"), lim.v_max_mps)),
+            y_min=y_min,
+            y_max=y_max,
+            obstacles=self.obstacles(view, N, dt),
+            past_commands=past,
+        )
+
+    def obstacles(self, view: SceneView, N: int, dt: float) -> Obstacles:
+        """The nearest vehicles in fixed slots, predicted over the horizon (see module doc)."""
+        oc = self.config.obstacles
+        M = oc.max_count
+        out = Obstacles.empty(M, N)
+        if M == 0:
+            return out
+        rows = view.obs["vehicles"]
+        from av_mpc_env.scene import VEH
+
+        rows = rows[rows[:, VEH["presence"]] > 0.5]
+        ex, ey = view.ego("x_m"), view.ego("y_m")
+        dist = np.hypot(rows[:, VEH["x_m"]] - ex, rows[:, VEH["y_m"]] - ey)
+        keep = np.argsort(dist)
+        keep = keep[dist[keep] <= oc.range_m][:M]
+        t = np.arange(N + 1) * dt
+        x, y = out.x.copy(), out.y.copy()
+        a, b, present = out.a.copy(), out.b.copy(), out.present.copy()
+        e_len, e_wid, e_v = view.ego("length_m"), view.ego("width_m"), view.ego("speed_mps")
+        for slot, r in enumerate(rows[keep]):
+            h, v = r[VEH["heading_rad"]], max(r[VEH["speed_mps"]], 0.0)
+            if oc.prediction == "constant_acceleration":
+                acc = r[VEH["accel_mps2"]]
+                speed = np.maximum(v + acc * t, 0.0)
+                dist_t = np.concatenate([[0.0], np.cumsum((speed[:-1] + speed[1:]) / 2.0 * dt)])
+            else:
+                dist_t = v * t
+            x[slot] = r[VEH["x_m"]] + math.cos(h) * dist_t
+            y[slot] = r[VEH["y_m"]] + math.sin(h) * dist_t
+            ahead = r[VEH["x_m"]] >= ex
+            follower_speed = e_v if ahead else v
+            a[slot] = math.sqrt(2.0) * (e_len + r[VEH["length_m"]]) / 2.0 + oc.margin_long_m + oc.headway_s * follower_speed
+            b[slot] = math.sqrt(2.0) * (e_wid + r[VEH["width_m"]]) / 2.0 + oc.margin_lat_m
+            present[slot] = True
+        return Obstacles(x, y, a, b, present)
+
+    # ------------------------------------------------------------------ stats
+    def stats(self) -> dict[str, float]:
+        c = self.mpc.counts if self.mpc is not None else {}
+        ms = np.asarray(self.step_times_s) * 1e3
+        solves = c.get("solves", 0)
+        out = {
+            "solves": float(solves),
+            "iterations_mean": c.get("iterations", 0) / solves if solves else 0.0,
+            "qp_solves_mean": float(np.mean(self.qp_solves)) if self.qp_solves else 0.0,
+            "solver_failures": float(c.get("solver_failures", 0)),
+            "fallbacks": float(c.get("fallbacks", 0)),
+            "fallback_shifted": float(c.get("fallback_shifted", 0)),
+            "fallback_braking": float(c.get("fallback_braking", 0)),
+            "step_time_ms_mean": float(ms.mean()) if len(ms) else 0.0,
+            "step_time_ms_median": float(np.median(ms)) if len(ms) else 0.0,
+            "step_time_ms_p95": float(np.percentile(ms, 95)) if len(ms) else 0.0,
+            "step_time_ms_max": float(ms.max()) if len(ms) else 0.0,
+            "actuator_tau_s": float(self.model.tau_s) if self.model.actuator == "first_order" else 0.0,
+            "actuator_dead_time_s": float(self.model.delay_steps * self.model.dt),
+            "actuator_identified": 1.0 if self.fit is not None else 0.0,
+        }
+        return out
+
+
+def _make(config: dict[str, Any] | None, name: str, where: str) -> AMAgent:
+    data = dict(config or {})
+    data.setdefault("name", name)
+    return AMAgent(load_am_config(data, where))
+
+
+def make_am_mpc(config: dict[str, Any] | None = None) -> AMAgent:
+    """``am-mpc``: AM with the identified first-order actuator model."""
+    return _make(config, "am-mpc", "configs/agents/am-mpc.yaml")
+
+
+def make_am_mpc_no_actuator(config: dict[str, Any] | None = None) -> AMAgent:
+    """``am-mpc-no-actuator``: AM with actuator model none (v[i+1] = v_c[i])."""
+    return _make(config, "am-mpc-no-actuator", "configs/agents/am-mpc-no-actuator.yaml")
+
+
+def make_joint_mpc(config: dict[str, Any] | None = None) -> AMAgent:
+    """``joint-mpc``: the joint SCP baseline (same model/costs/constraints as am-mpc)."""
+    return _make(config, "joint-mpc", "configs/agents/joint-mpc.yaml")

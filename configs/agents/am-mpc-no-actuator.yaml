@@ -1,0 +1,60 @@
+# AM-MPC with actuator dynamics (Babu et al., ACC 2019): alternating minimization of angular
+# acceleration (linearized, trust region) and commanded velocity (CCP, no trust region), with
+# NO actuator model (baseline): the commanded speed is assumed realised within one step.
+# [paper] dt, horizon, v_max, a_min, a_max, range_m; everything else is [ours].
+name: am-mpc-no-actuator
+method: am                 # am | joint
+dt_s: 0.1                  # [paper] MPC step [s]
+horizon: 50                # [paper] N
+actuator:
+  model: none              # the paper's conventional model, eq. (2): v[i+1] = v_c[i]
+  tau_s: 0.5               # used by first_order, and by identified when no env is available
+  dead_time_s: 0.0
+limits:
+  v_max_mps: 25.0          # [paper]
+  a_min_mps2: -6.0         # [paper]
+  a_max_mps2: 4.0          # [paper]
+  curvature_max_1pm: 0.15  # |theta_d| <= kappa v (highway-env bicycle at 45 deg: 0.18 1/m)
+  yaw_rate_max_radps: 0.5
+  yaw_accel_max_radps2: 1.0
+cost:
+  lateral_y: 0.5
+  heading: 5.0
+  yaw_rate: 5.0
+  yaw_accel: 5.0
+  speed: 0.5
+  accel: 0.5
+  jerk: 0.5
+  command_rate: 0.02
+  goal_x: 0.005            # eq. (8)
+  goal_y: 2.0              # eq. (8)
+  goal_heading: 50.0       # eq. (8)
+  goal_accel_mps2: 1.0
+  slack: 10000.0           # w_theta = w_v
+  road_slack: 10000.0
+obstacles:
+  max_count: 6
+  range_m: 70.0            # [paper] perception range
+  prediction: constant_velocity
+  margin_long_m: 1.0
+  margin_lat_m: 0.3
+  headway_s: 0.6
+  road_margin_m: 0.0
+iteration:
+  max_iterations: 6
+  epsilon: 0.001           # relative change of both layer costs
+  heading_trust_rad: 0.1
+  velocity_trust_mps: 3.0  # joint only
+  solver: fast             # fast (persistent Clarabel) | cvxpy
+  max_solver_iterations: 50
+sysid:
+  step_mps: 0.5
+  settle_steps: 30
+  record_steps: 40
+  env_id: null             # env to copy for identification; null: info["env_id"] if given
+  env_config: null
+  seed: 0
+task:
+  return_clear_behind_m: 15.0
+  return_clear_ahead_m: 30.0
+  reached_tolerance_m: 1.0
