@@ -8,6 +8,10 @@ from agents.base import Agent, available_agents, make_agent, register_agent
 
 # Classical baselines
 register_agent("idm-follower", "agents.baselines.follower:make_follower", None)
+register_agent("idm", "agents.baselines.follower:make_follower", "idm.yaml")
+# Reinforcement learning (stable-baselines3; needs the `rl` extra)
+register_agent("ppo", "agents.baselines.rl:make_ppo", "ppo.yaml")
+register_agent("sac", "agents.baselines.rl:make_sac", "sac.yaml")
 # Speed-profile-shaping MPC (Mizushima et al., IFAC 2019) and its baselines
 register_agent("speed-shaping-mpc", "agents.speed_shaping.agent:make_multiple_slack", "speed-shaping-mpc.yaml")
 register_agent(

@@ -74,17 +74,29 @@ def load_agent_config(name: str) -> dict[str, Any]:
 
 
 def make_agent(name: str, config: dict[str, Any] | None = None) -> Agent:
-    """Create a registered agent; ``config`` overrides keys of its default config file."""
+    """Create a registered agent; ``config`` overrides keys of its default config file.
+
+    ``"rl:PATH"`` loads a saved stable-baselines3 model (see :mod:`agents.baselines.rl`).
+    """
+    if name.startswith("rl:"):
+        from agents.baselines.rl import load_rl_agent  # noqa: PLC0415 (torch is optional)
+
+        return load_rl_agent(name[3:], config or {})
     entry = _entry(name)
     merged = load_agent_config(name)
     for key, value in (config or {}).items():
         merged[key] = value
     module_name, attr = entry.factory.split(":")
     factory: Callable[..., Agent] = getattr(importlib.import_module(module_name), attr)
-    return factory(merged)
+    agent = factory(merged)
+    agent.name = name  # one factory can serve several registered names (idm, idm-follower)
+    return agent
 
 
 def _entry(name: str) -> AgentEntry:
     if name not in _REGISTRY:
-        raise ValueError(f"unknown agent {name!r}; available agents: {', '.join(available_agents())}")
+        raise ValueError(
+            f"unknown agent {name!r}; available agents: {', '.join(available_agents())}, "
+            "or rl:PATH for a saved stable-baselines3 model"
+        )
     return _REGISTRY[name]

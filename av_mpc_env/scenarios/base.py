@@ -79,6 +79,7 @@ class ScenarioEnv(AbstractEnv):
         self.sim_steps = 0
         self.decision_steps = 0
         self.recorder: MetricsRecorder | None = None
+        self._last_rewards: dict[str, float] = {}
         super().__init__(config=None, render_mode=render_mode)
 
     # ------------------------------------------------------------------ configuration
@@ -399,7 +400,7 @@ class ScenarioEnv(AbstractEnv):
 
     def _reward(self, action: Any) -> float:
         w = self.cfg.reward
-        r = self._rewards(action)
+        r = self._last_rewards = self._rewards(action)
         return float(
             w.speed * r["speed"]
             - w.collision * r["collision"]
@@ -426,7 +427,8 @@ class ScenarioEnv(AbstractEnv):
             "dt_s": 1.0 / self.cfg.policy_frequency,
             "sim_dt_s": 1.0 / self.cfg.simulation_frequency,
             "action_scale": self.action_scale.to_info(),
-            "rewards": self._rewards(action),
+            # step() computed the terms for the reward already; reset() has not
+            "rewards": self._last_rewards if self.decision_steps else self._rewards(action),
         }
         return info
 
