@@ -20,8 +20,9 @@ Per decision step (:meth:`AMAgent.act`) [ours where the paper is silent]:
    and B = sqrt(2) (W_ego + W_j) / 2 + margin_lat (sqrt(2): the smallest axis-aligned ellipse
    of that aspect ratio containing the Minkowski sum of the two rectangles; the follower is the
    ego for a vehicle ahead, the vehicle itself for one behind);
-3. the MPC plans (warm start / fallbacks, :class:`~agents.am_mpc.mpc.RecedingHorizonMPC`);
-4. the action: longitudinal = v_c[0] in velocity mode; in acceleration mode the planned
+3. a red stop line ahead is a bound on x (an imaginary obstacle, like the road edges);
+4. the MPC plans (warm start / fallbacks, :class:`~agents.am_mpc.mpc.RecedingHorizonMPC`);
+5. the action: longitudinal = v_c[0] in velocity mode; in acceleration mode the planned
    acceleration of the first step (v[1] - v[0]) / dt; steering = the bicycle-model inversion
    :func:`agents.lateral.steering_for_yaw_rate` of the planned yaw rate theta_d[1] at the
    measured speed.
@@ -181,7 +182,19 @@ class AMAgent:
             y_max=y_max,
             obstacles=self.obstacles(view, N, dt),
             past_commands=past,
+            x_stop=self.stop_x(view),
         )
+
+    def stop_x(self, view: SceneView) -> float:
+        """Largest admissible ego-centre x: a red stop line ahead of the front bumper [ours],
+        minus ``obstacles.stop_margin_m``; inf if none (or already crossed: never brake past it)."""
+        if view.stop_line("present") < 0.5 or view.stop_line("red") < 0.5:
+            return math.inf
+        half = view.ego("length_m") / 2.0
+        line = view.stop_line("x_m")
+        if view.ego("x_m") + half > line:
+            return math.inf
+        return line - half - self.config.obstacles.stop_margin_m
 
     def obstacles(self, view: SceneView, N: int, dt: float) -> Obstacles:
         """The nearest vehicles in fixed slots, predicted over the horizon (see module doc)."""

@@ -96,6 +96,7 @@ class ObstacleConfig:
     margin_lat_m: float = spec(0.3, lo=0.0, hi=2.0)
     headway_s: float = spec(0.6, lo=0.0, hi=3.0, doc="speed-dependent longitudinal margin")
     road_margin_m: float = spec(0.0, lo=-2.0, hi=2.0, doc="extra clearance to the road edges")
+    stop_margin_m: float = spec(0.5, lo=0.0, hi=20.0, doc="front bumper stays this far behind a red line")
 
 
 @dataclass(frozen=True)

@@ -25,7 +25,8 @@ structure never changes with the number of obstacles. The slack s[i] >= 0 is sha
 obstacles at step i (the paper's s_theta(t_i) / s_v(t_i)) and penalized with weight w (L1).
 Road edges (the paper's imaginary obstacles) are linear rows on y with their own slack
 [ours: soft with a large weight, so a warm start slightly across an edge cannot make the QP
-infeasible].
+infeasible]. A red stop line [ours; not in the paper] is one more imaginary obstacle, the row
+x[i] <= x_stop + s_stop[i]; without one x_stop is set far away (:data:`FAR_M`).
 """
 
 from __future__ import annotations
@@ -40,12 +41,16 @@ from agents.am_mpc.fast import SolveResult, make_solver
 from agents.am_mpc.model import Instance, MotionModel, Obstacles, Plan, reference_x_final
 
 
+#: Stand-in for "no stop line" (a row that never binds, finite so the QP data stay finite) [m].
+FAR_M = 1.0e4
+
+
 def localize(inst: Instance) -> Instance:
     """The same instance in a frame where the ego starts at x = 0 (obstacles shifted too)."""
     if inst.x0 == 0.0:
         return inst
     obs = replace(inst.obstacles, x=inst.obstacles.x - inst.x0)
-    return replace(inst, x0=0.0, obstacles=obs)
+    return replace(inst, x0=0.0, obstacles=obs, x_stop=inst.x_stop - inst.x0)
 
 
 def collision_rows(obs: Obstacles, x_hat: np.ndarray, y_hat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -137,12 +142,14 @@ class _Layer:
         self.y_min = cp.Parameter(name="y_min")
         self.y_max = cp.Parameter(name="y_max")
         self.x_f = cp.Parameter(name="x_f")
+        self.x_stop = cp.Parameter(name="x_stop")
         self.x0 = cp.Parameter(name="x0")
         self.y0 = cp.Parameter(name="y0")
         self.x = cp.Variable(N + 1, name="x")
         self.y = cp.Variable(N + 1, name="y")
         self.s = cp.Variable(N, name="s")  # collision slack s_theta / s_v (per step)
         self.s_road = cp.Variable(N, name="s_road")
+        self.s_stop = cp.Variable(N, name="s_stop")
 
     def _shared_constraints(self) -> list:
         x1, y1 = self.x[1:], self.y[1:]
@@ -157,6 +164,8 @@ class _Layer:
             self.s_road >= 0,
             y1 >= self.y_min - self.s_road,
             y1 <= self.y_max + self.s_road,
+            self.s_stop >= 0,
+            x1 <= self.x_stop + self.s_stop,
         ]
 
     def _shared_cost(self) -> QuadraticCost:
@@ -168,7 +177,7 @@ class _Layer:
         y_w[N] += w.goal_y
         cost.square(self.y, y_w, slice(None), self.y_target)  # sum (y - y_t)^2 + (y_N - y_f)^2
         cost.square(self.x, w.goal_x, N, self.x_f)  # (x_N - x_f)^2
-        cost.linear(w.slack * cp.sum(self.s) + w.road_slack * cp.sum(self.s_road))
+        cost.linear(w.slack * cp.sum(self.s) + w.road_slack * (cp.sum(self.s_road) + cp.sum(self.s_stop)))
         return cost
 
     def _heading_cost(self, cost: QuadraticCost, th: cp.Variable, thd: cp.Variable, tdd: cp.Variable) -> None:
@@ -202,6 +211,7 @@ class _Layer:
         self.y_min.value, self.y_max.value = inst.y_min, inst.y_max
         self.x_f.value = reference_x_final(self.model, inst)
         self.x0.value, self.y0.value = inst.x0, inst.y0
+        self.x_stop.value = float(min(inst.x_stop - inst.x0, FAR_M))
 
     def _build(self, objective: cp.Expression, constraints: list, outputs: dict[str, cp.Variable]) -> None:
         self.problem = cp.Problem(cp.Minimize(objective), constraints)

@@ -80,6 +80,7 @@ class Instance:
     :param past_commands: commands already issued but not yet acting (dead time), shape (d,).
     :param y_target: lane centre to track [m]; :param v_desired: cruise speed [m/s].
     :param y_min, y_max: admissible range of the ego centre (road edges minus half width) [m].
+    :param x_stop: largest admissible x of the ego centre (a red stop line), inf if none [m].
     """
 
     x0: float
@@ -94,6 +95,7 @@ class Instance:
     y_max: float
     obstacles: Obstacles
     past_commands: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    x_stop: float = math.inf
 
 
 @dataclass(frozen=True)
@@ -184,6 +186,37 @@ class MotionModel:
             rate += step * self.dt
         return self.rollout(inst, v_c, theta_dd)
 
+    def repaired(self, inst: Instance, plan: Plan) -> Plan:
+        """The guess projected (step by step, forward) onto the bounds both layers impose.
+
+        Why: a shifted plan re-simulated from a new measured state can violate the bounds
+        (e.g. a yaw rate above kappa v after the speed profile changed); the angular layer's
+        trust region is centred on the guess, so an infeasible centre makes its QP infeasible.
+        Commands: u in [0, v_max] and a = (1 - alpha)(u - v) / dt in [a_min, a_max] (rows the
+        commands can still reach); then yaw rate: |theta_d[i+1]| <= min(theta_d_max, kappa v[i+1])
+        via theta_dd in its bounds. Feasible guesses are returned unchanged.
+        """
+        lim, dt, d = self.limits, self.dt, self.delay_steps
+        u = self.applied_commands(plan.v_c, inst.past_commands).copy()
+        v = np.empty(self.N + 1)
+        v[0] = inst.v0
+        gain = 1.0 - self.alpha
+        for i in range(self.N):
+            if i >= d:
+                lo = v[i] + lim.a_min_mps2 * dt / gain
+                hi = v[i] + lim.a_max_mps2 * dt / gain
+                u[i] = min(max(u[i], lo, 0.0), hi, lim.v_max_mps)
+            v[i + 1] = self.alpha * v[i] + gain * u[i]
+        v_c = np.concatenate([u[d:], plan.v_c[self.N - d :]]) if d > 0 else u
+        theta_dd = np.array(plan.theta_dd, dtype=float)
+        rate = inst.theta_d0
+        for i in range(self.N):
+            cap = min(lim.yaw_rate_max_radps, lim.curvature_max_1pm * max(v[i + 1], 0.0))
+            nxt = min(max(rate + theta_dd[i] * dt, -cap), cap)
+            theta_dd[i] = min(max((nxt - rate) / dt, -lim.yaw_accel_max_radps2), lim.yaw_accel_max_radps2)
+            rate += theta_dd[i] * dt
+        return self.rollout(inst, v_c, theta_dd)
+
     def shifted(self, plan: Plan, inst: Instance, steps: int = 1) -> Plan:
         """Warm start: the previous plan's controls shifted by ``steps`` (last one repeated),
         re-simulated from the new measured state."""
@@ -225,9 +258,14 @@ def collision_violation(plan: Plan, inst: Instance) -> np.ndarray:
 
 
 def road_violation(plan: Plan, inst: Instance) -> np.ndarray:
-    """Road-edge violation per step i = 1..N [m], shape (N,)."""
+    """Road-edge plus stop-line violation per step i = 1..N [m], shape (N,)."""
     y = plan.y[1:]
     return np.maximum(0.0, inst.y_min - y) + np.maximum(0.0, y - inst.y_max)
+
+
+def stop_violation(plan: Plan, inst: Instance) -> np.ndarray:
+    """Distance beyond the stop line per step i = 1..N [m], shape (N,)."""
+    return np.maximum(0.0, plan.x[1:] - inst.x_stop)
 
 
 def cost_terms(model: MotionModel, inst: Instance, plan: Plan) -> dict[str, float]:
@@ -252,7 +290,7 @@ def cost_terms(model: MotionModel, inst: Instance, plan: Plan) -> dict[str, floa
             + w.goal_heading * plan.theta[-1] ** 2
         ),
         "slack": w.slack * float(np.sum(collision_violation(plan, inst))),
-        "road_slack": w.road_slack * float(np.sum(road_violation(plan, inst))),
+        "road_slack": w.road_slack * float(np.sum(road_violation(plan, inst) + stop_violation(plan, inst))),
     }
 
 

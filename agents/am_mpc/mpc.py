@@ -50,7 +50,7 @@ class AlternatingMinimization:
         t0 = time.perf_counter()
         m, it = self.model, self.model.config.iteration
         local = localize(inst)
-        plan = m.rollout(local, guess.v_c, guess.theta_dd)
+        plan = m.repaired(local, guess)
         j0 = total_cost(m, local, plan)
         info = SolveInfo(ok=True, status="solved", costs=[j0])
         j_theta_prev = j_v_prev = j0
@@ -98,6 +98,7 @@ class RecedingHorizonMPC:
         self.counts = {"solves": 0, "iterations": 0, "solver_failures": 0, "fallbacks": 0,
                        "fallback_shifted": 0, "fallback_braking": 0}
         self.last_info: SolveInfo | None = None
+        self.last_guess: Plan | None = None
 
     def reset(self) -> None:
         self.previous, self.previous_age = None, 0
@@ -114,6 +115,7 @@ class RecedingHorizonMPC:
         self.previous_age += steps_since_last
         try:
             guess = self.initial_guess(inst, self.previous_age)
+            self.last_guess = guess  # kept so that benchmarks can record (instance, guess)
             plan, info = self.solver.solve(inst, guess)
             ok = info.ok and _finite(plan)
         except (ArithmeticError, ValueError) as exc:  # e.g. NaN in the data: treat as failure

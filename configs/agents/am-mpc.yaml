@@ -40,6 +40,7 @@ obstacles:
   margin_lat_m: 0.3
   headway_s: 0.6
   road_margin_m: 0.0
+  stop_margin_m: 0.5       # front bumper this far behind a red stop line
 iteration:
   max_iterations: 6
   epsilon: 0.001           # relative change of both layer costs
