@@ -9,7 +9,8 @@ Every config section is a frozen dataclass whose fields carry their allowed rang
 * a value out of range (``tau_s: -0.1``) or not among the allowed choices.
 
 Supported field types: ``bool``, ``int``, ``float``, ``str``, ``tuple[float, ...]``,
-``X | None``, nested config dataclasses and ``tuple[Dataclass, ...]``.
+``X | None``, nested config dataclasses, ``tuple[Dataclass, ...]`` and ``dict[str, X]``
+(``dict[str, Any]`` holds free-form overrides that another config validates later).
 """
 
 from __future__ import annotations
@@ -86,6 +87,8 @@ def to_dict(obj: Any) -> Any:
     """Config dataclass -> plain data (tuples become lists), e.g. to write resolved YAML."""
     if dataclasses.is_dataclass(obj):
         return {f.name: to_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, dict):
+        return {k: to_dict(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
         return [to_dict(v) for v in obj]
     return obj
@@ -129,6 +132,10 @@ def _convert(tp: Any, value: Any, path: str) -> Any:
         return _convert(inner[0], value, path)
     if dataclasses.is_dataclass(tp):
         return from_dict(tp, value, path)
+    if origin is dict:
+        if not isinstance(value, dict) or not all(isinstance(k, str) for k in value):
+            raise ConfigError(f"{path}: expected a mapping with string keys, got {value!r}")
+        return {k: _convert(args[1], v, f"{path}.{k}") for k, v in value.items()}
     if origin is tuple:
         if not isinstance(value, (list, tuple)):
             raise ConfigError(f"{path}: expected a list, got {type(value).__name__} {value!r}")

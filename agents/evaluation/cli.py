@@ -1,0 +1,176 @@
+"""``av-mpc``: evaluate agents on scenarios, train RL baselines, rebuild reports.
+
+    av-mpc evaluate                        # default experiment: the paper cut-in, 4 controllers
+    av-mpc evaluate --scenario lane-change --agent am-mpc --agent am-mpc-no-actuator --episodes 50
+    av-mpc train --algo ppo --scenario cut-in --steps 200000
+    av-mpc report results/<run>
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from agents.base import available_agents, load_agent_config, make_agent
+from agents.evaluation.experiment import DEFAULT_EXPERIMENT, EXPERIMENT_DIR, Experiment, load_experiment, with_overrides
+from av_mpc_env import SCENARIO_NAMES
+from av_mpc_env.config import ConfigError, deep_merge, to_dict
+
+EPILOG_EVALUATE = f"""
+experiments: {', '.join(sorted(p.stem for p in EXPERIMENT_DIR.glob('*.yaml')))} (in configs/experiments/)
+scenarios:   {', '.join(SCENARIO_NAMES)}
+agents:      {', '.join(available_agents())}, or rl:PATH (a saved stable-baselines3 model)
+
+Writes DIR/episodes.csv (one row per episode: scenario, agent, seed, every metric,
+compute time per step, solver failures, fallbacks), DIR/traces/, DIR/summary.json,
+DIR/report.md and DIR/figures/. Rows are written as episodes finish: an interrupted run
+keeps them, and `av-mpc evaluate --out DIR --resume` (same arguments) completes it.
+"""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="av-mpc", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", metavar="{evaluate,train,report}")
+
+    ev = sub.add_parser("evaluate", help="run agents x scenarios x seeds and report episode metrics",
+                        description="Run every agent on every scenario for every seed and report the episode metrics.",
+                        epilog=EPILOG_EVALUATE, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ev.add_argument("--experiment", default=DEFAULT_EXPERIMENT,
+                    help=f"experiment name in configs/experiments/ or a YAML path (default: {DEFAULT_EXPERIMENT})")
+    ev.add_argument("--scenario", action="append", metavar="S", help="replace the experiment's scenarios (repeatable)")
+    ev.add_argument("--agent", action="append", metavar="A", help="replace the experiment's agents (repeatable)")
+    ev.add_argument("--episodes", type=int, metavar="N", help="number of seeds per scenario and agent")
+    ev.add_argument("--seed", type=int, metavar="K", help="first seed (seeds K .. K+N-1)")
+    variant = ev.add_mutually_exclusive_group()
+    variant.add_argument("--randomized", dest="randomized", action="store_true", default=None,
+                         help="use the scenarios' randomized variants")
+    variant.add_argument("--default-variant", dest="randomized", action="store_false",
+                         help="use the scenarios' default (non-randomized) configs")
+    ev.add_argument("--workers", type=int, default=1, metavar="W", help="parallel workers (default 1)")
+    ev.add_argument("--executor", choices=("sequential", "process", "ray"), default=None,
+                    help="sequential (default with 1 worker), process (default with more), or ray")
+    ev.add_argument("--out", type=Path, metavar="DIR", help="results directory (default results/<experiment>-<time>)")
+    ev.add_argument("--resume", action="store_true", help="complete an interrupted run in --out DIR")
+    ev.add_argument("--all-traces", action="store_true", help="keep per-step traces of every episode, not only plotted seeds")
+    ev.add_argument("--no-figures", action="store_true", help="skip the figures")
+    ev.add_argument("--quiet", action="store_true", help="no progress bar or table")
+
+    tr = sub.add_parser("train", help="train a stable-baselines3 agent (PPO or SAC) on a scenario",
+                        description="Train PPO or SAC on a scenario's kinematics observation and save the model.")
+    tr.add_argument("--algo", required=True, choices=("ppo", "sac"))
+    tr.add_argument("--scenario", required=True, choices=SCENARIO_NAMES)
+    tr.add_argument("--steps", type=int, help="environment steps (default: the budget in configs/agents/<algo>.yaml)")
+    tr.add_argument("--seed", type=int, default=0)
+    tr.add_argument("--out", type=Path, default=Path("models"), help="directory for the model (default models/)")
+    tr.add_argument("--default-variant", action="store_true", help="train on the default scenario, not the randomized one")
+
+    rp = sub.add_parser("report", help="rebuild tables and figures of a results directory",
+                        description="Rebuild summary.json, report.md and figures/ from DIR/episodes.csv and DIR/traces/.")
+    rp.add_argument("dir", type=Path)
+    rp.add_argument("--no-figures", action="store_true")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 2
+    try:
+        return {"evaluate": cmd_evaluate, "train": cmd_train, "report": cmd_report}[args.command](args)
+    except (ConfigError, ValueError, FileNotFoundError, FileExistsError, RuntimeError) as exc:
+        print(f"av-mpc {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("\ninterrupted: finished episodes are saved; complete the run with --resume", file=sys.stderr)
+        return 130
+
+
+def resolve_experiment(args: argparse.Namespace) -> Experiment:
+    exp = load_experiment(args.experiment)
+    return with_overrides(exp, args.scenario, args.agent, args.episodes, args.seed, args.randomized)
+
+
+def resolved_configs(exp: Experiment) -> dict[str, dict[str, Any]]:
+    """Every scenario and agent config of the run, validated now rather than mid-run."""
+    from av_mpc_env import load_scenario_config  # noqa: PLC0415
+
+    configs: dict[str, dict[str, Any]] = {}
+    for s in exp.scenarios:
+        cfg = load_scenario_config(s, deep_merge(exp.env_config(s), {"randomized": exp.randomized}))
+        configs[f"scenario-{s}"] = to_dict(cfg)
+    for a in exp.agents:
+        make_agent(a.agent, a.config)  # unknown agent, bad config or missing model fail here
+        base = {"path": a.agent[3:]} if a.agent.startswith("rl:") else load_agent_config(a.agent)
+        configs[f"agent-{a.name}"] = deep_merge(base, a.config)
+    return configs
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from tqdm import tqdm  # noqa: PLC0415
+
+    from agents.evaluation.report import comparison_table, write_report  # noqa: PLC0415
+    from agents.evaluation.results import ResultsDir  # noqa: PLC0415
+    from agents.evaluation.runner import run_tasks, tasks_of  # noqa: PLC0415
+
+    if args.workers < 1:
+        raise ValueError(f"--workers: {args.workers} is out of range; allowed: 1 or more")
+    if args.resume and args.out is None:
+        raise ValueError("--resume needs --out DIR (the run to complete)")
+    exp = resolve_experiment(args)
+    if not exp.agents:
+        raise ConfigError(f"experiment {exp.name!r} has no agents; add --agent A")
+    executor = args.executor or ("process" if args.workers > 1 else "sequential")
+    out = args.out or Path("results") / f"{exp.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    res = ResultsDir(out)
+    res.start(to_dict(exp), resolved_configs(exp), resume=args.resume)
+    tasks = tasks_of(exp, all_traces=args.all_traces)
+    done = res.done_keys()
+    todo = [t for t in tasks if t.key not in done]
+    errors = 0
+
+    def on_error(task, exc) -> None:
+        nonlocal errors
+        errors += 1
+        res.record_error(task, exc)
+        tqdm.write(f"episode {task.key} failed: {type(exc).__name__}: {exc} (see {res.path / 'errors.jsonl'})")
+
+    with tqdm(total=len(tasks), initial=len(tasks) - len(todo), unit="ep", disable=args.quiet,
+              desc=f"{exp.name} [{executor} x{args.workers}]") as bar:
+        for result in run_tasks(todo, executor, args.workers, on_error):
+            res.append(result)
+            bar.set_postfix_str(f"{result.task.scenario}/{result.task.agent.name}/seed{result.task.seed}")
+            bar.update()
+    res.finalize([t.key for t in tasks])
+    summary = write_report(res.path, figures=not args.no_figures)
+    if not args.quiet:
+        print(comparison_table(summary))
+        print(f"\nresults in {res.path}/ (episodes.csv, summary.json, report.md, figures/)")
+    return 1 if errors else 0
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    try:
+        from agents.baselines.rl import train  # noqa: PLC0415
+    except ImportError as exc:
+        raise RuntimeError(f'training needs the rl extra: pip install -e ".[rl]" ({exc})') from exc
+    path = train(args.algo, args.scenario, args.steps, args.seed, args.out,
+                 randomized=not args.default_variant, progress=True)
+    print(f"saved {path}; evaluate it with: av-mpc evaluate --scenario {args.scenario} --agent rl:{path}")
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from agents.evaluation.report import comparison_table, write_report  # noqa: PLC0415
+
+    summary = write_report(args.dir, figures=not args.no_figures)
+    print(comparison_table(summary))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,122 @@
+"""Experiment definitions: which agents, on which scenarios, over which seeds.
+
+An experiment is a YAML file in ``configs/experiments/`` (see ``paper-cut-in.yaml``)::
+
+    name: paper-cut-in
+    scenarios: [cut-in]
+    randomized: false            # true: the scenarios' randomized variants
+    agents:                      # a registered name, or a mapping with a label and overrides
+      - pd
+      - {agent: mpc-no-penalty, label: mpc-no-penalty-tight, config: {a_min: -0.981}}
+    episodes: 1                  # seeds seed .. seed + episodes - 1, the same for every agent
+    seed: 0
+    env: {}                      # overrides of every scenario's config
+    scenario_overrides: {}       # per scenario: {cut-in: {...}}
+
+The command line can replace scenarios, agents, episodes and seed (``av-mpc evaluate --help``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from av_mpc_env.config import ConfigError, from_dict, load_yaml, spec
+
+EXPERIMENT_DIR = Path(__file__).resolve().parents[2] / "configs" / "experiments"
+DEFAULT_EXPERIMENT = "paper-cut-in"
+
+
+@dataclass(frozen=True)
+class AgentSpec:
+    """One agent column of an experiment: a registered agent (or ``rl:PATH``) with overrides."""
+
+    agent: str
+    label: str | None = None  # the name in tables and figures; default: the agent name
+    config: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def name(self) -> str:
+        return self.label or self.agent
+
+
+@dataclass(frozen=True)
+class Experiment:
+    name: str = "custom"
+    description: str = ""
+    scenarios: tuple[str, ...] = ("cut-in",)
+    randomized: bool = False
+    agents: tuple[AgentSpec, ...] = ()
+    episodes: int = spec(1, lo=1, hi=100000)
+    seed: int = spec(0, lo=0)
+    env: dict[str, Any] = field(default_factory=dict)
+    scenario_overrides: dict[str, Any] = field(default_factory=dict)
+    trace_seeds: tuple[int, ...] = spec((), doc="seeds whose traces are plotted; default: the first")
+
+    def validate(self, where: str) -> None:
+        import av_mpc_env  # noqa: PLC0415
+
+        for s in self.scenarios:
+            if s not in av_mpc_env.SCENARIO_NAMES:
+                raise ConfigError(
+                    f"{where}.scenarios: unknown scenario {s!r}; available: {', '.join(av_mpc_env.SCENARIO_NAMES)}"
+                )
+        labels = [a.name for a in self.agents]
+        if len(set(labels)) != len(labels):
+            raise ConfigError(f"{where}.agents: labels must be unique, got {labels}")
+
+    @property
+    def seeds(self) -> range:
+        return range(self.seed, self.seed + self.episodes)
+
+    def env_config(self, scenario: str) -> dict[str, Any]:
+        """The env overrides for one scenario (experiment-wide, then per scenario)."""
+        from av_mpc_env.config import deep_merge  # noqa: PLC0415
+
+        return deep_merge(self.env, self.scenario_overrides.get(scenario, {}))
+
+
+def _normalize_agents(data: dict[str, Any]) -> dict[str, Any]:
+    agents = data.get("agents", ())
+    if isinstance(agents, (list, tuple)):
+        data = dict(data, agents=[{"agent": a} if isinstance(a, str) else a for a in agents])
+    return data
+
+
+def load_experiment(name_or_path: str | Path) -> Experiment:
+    """Load ``configs/experiments/<name>.yaml`` or a YAML path; validates every key."""
+    path = Path(name_or_path)
+    if not path.suffix:
+        path = EXPERIMENT_DIR / f"{name_or_path}.yaml"
+    if not path.is_file():
+        known = sorted(p.stem for p in EXPERIMENT_DIR.glob("*.yaml"))
+        raise ConfigError(f"experiment file not found: {path}; known experiments: {', '.join(known)}")
+    return from_dict(Experiment, _normalize_agents(load_yaml(path)), where=path.name)
+
+
+def with_overrides(
+    exp: Experiment,
+    scenarios: list[str] | None = None,
+    agents: list[str] | None = None,
+    episodes: int | None = None,
+    seed: int | None = None,
+    randomized: bool | None = None,
+) -> Experiment:
+    """The experiment with command-line replacements (validated again)."""
+    data: dict[str, Any] = {}
+    if scenarios:
+        data["scenarios"] = tuple(scenarios)
+    if agents:
+        data["agents"] = tuple(AgentSpec(agent=a) for a in agents)
+    if episodes is not None:
+        data["episodes"] = episodes
+    if seed is not None:
+        data["seed"] = seed
+    if randomized is not None:
+        data["randomized"] = randomized
+    new = replace(exp, **data)
+    new.validate("command line")
+    if new.episodes < 1:
+        raise ConfigError(f"--episodes: {new.episodes} is out of range; allowed range [1, 100000]")
+    return new

@@ -1,0 +1,190 @@
+"""Tables and figures from a results directory (``av-mpc report DIR`` rebuilds them).
+
+* ``summary.json`` - per scenario and agent, for every metric: n, mean, 95 % confidence
+  interval of the mean (normal approximation, 1.96 s / sqrt(n)), 5th and 95th percentile,
+  min, max; the collision rate with a Wilson 95 % interval.
+* ``report.md`` - the comparison table (collision rate, min front gap mean and p5,
+  accel_dev_rms, rms_jerk, mean speed, compute time per step, fallbacks) and a table of the
+  means of every metric.
+* ``figures/<scenario>_seed<k>.png`` - the speed-shaping paper's Fig. 9-10 style: running
+  distance of the front bumper with its upper limits (red stop line, leader rear - 5 m),
+  speed, acceleration with the comfort band and hard limits, jerk with its band; one curve
+  per agent.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from agents.evaluation.results import ResultsDir
+from av_mpc_env.metrics import METRIC_NAMES
+
+SUMMARY_METRICS = METRIC_NAMES + ("return", "step_time_ms_mean", "step_time_ms_p95", "step_time_ms_max",
+                                  "solver_failures", "fallbacks")
+
+
+def describe(values: list[float]) -> dict[str, float]:
+    x = np.asarray(values, dtype=float)
+    n = x.size
+    sd = float(x.std(ddof=1)) if n > 1 else 0.0
+    return {
+        "n": n,
+        "mean": float(x.mean()),
+        "ci95": 1.96 * sd / math.sqrt(n) if n > 1 else 0.0,
+        "p5": float(np.percentile(x, 5)),
+        "p95": float(np.percentile(x, 95)),
+        "min": float(x.min()),
+        "max": float(x.max()),
+    }
+
+
+def wilson(successes: float, n: int, z: float = 1.96) -> tuple[float, float]:
+    """Wilson score interval of a proportion."""
+    if n == 0:
+        return (0.0, 1.0)
+    p = successes / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def summarize(rows: list[dict[str, Any]]) -> dict[str, dict[str, dict[str, Any]]]:
+    """{scenario: {agent: {metric: describe(...)}, "collision_rate": ...}} in row order."""
+    groups: dict[str, dict[str, list[dict[str, Any]]]] = {}
+    for r in rows:
+        groups.setdefault(r["scenario"], {}).setdefault(r["agent"], []).append(r)
+    out: dict[str, dict[str, dict[str, Any]]] = {}
+    for scenario, by_agent in groups.items():
+        out[scenario] = {}
+        for agent, rs in by_agent.items():
+            stats: dict[str, Any] = {m: describe([r[m] for r in rs]) for m in SUMMARY_METRICS}
+            crashes = sum(r["collision"] for r in rs)
+            lo, hi = wilson(crashes, len(rs))
+            stats["collision_rate"] = {"rate": crashes / len(rs), "ci95_low": lo, "ci95_high": hi, "n": len(rs)}
+            out[scenario][agent] = stats
+    return out
+
+
+def comparison_table(summary: dict[str, dict[str, dict[str, Any]]]) -> str:
+    """The headline markdown table, one line per scenario and agent."""
+    head = ("| scenario | agent | n | collision rate [95% CI] | min front gap m: mean ± CI (p5) | "
+            "accel_dev_rms ± CI | rms_jerk ± CI | mean speed m/s | step ms: mean (p95) | fallbacks |")
+    lines = [head, "|" + "---|" * 10]
+    for scenario, by_agent in summary.items():
+        for agent, s in by_agent.items():
+            c = s["collision_rate"]
+            g, d, j, v = s["min_front_gap_m"], s["accel_dev_rms"], s["rms_jerk"], s["mean_speed_mps"]
+            lines.append(
+                f"| {scenario} | {agent} | {c['n']} | {c['rate']:.3f} [{c['ci95_low']:.3f}, {c['ci95_high']:.3f}] | "
+                f"{g['mean']:.2f} ± {g['ci95']:.2f} ({g['p5']:.2f}) | {d['mean']:.4f} ± {d['ci95']:.4f} | "
+                f"{j['mean']:.3f} ± {j['ci95']:.3f} | {v['mean']:.2f} | "
+                f"{s['step_time_ms_mean']['mean']:.2f} ({s['step_time_ms_p95']['p95']:.2f}) | "
+                f"{s['fallbacks']['mean'] * s['fallbacks']['n']:.0f} |"
+            )
+    return "\n".join(lines)
+
+
+def metrics_table(summary: dict[str, dict[str, dict[str, Any]]]) -> str:
+    """Means of every metric, one line per scenario and agent."""
+    cols = METRIC_NAMES
+    lines = ["| scenario | agent | " + " | ".join(cols) + " |", "|" + "---|" * (len(cols) + 2)]
+    for scenario, by_agent in summary.items():
+        for agent, s in by_agent.items():
+            lines.append(f"| {scenario} | {agent} | " + " | ".join(f"{s[m]['mean']:.4g}" for m in cols) + " |")
+    return "\n".join(lines)
+
+
+def write_report(path: str | Path, figures: bool = True) -> dict[str, Any]:
+    """(Re)build summary.json, report.md and the figures of a results directory."""
+    res = ResultsDir(path)
+    experiment = res.experiment()
+    rows = res.read_rows()
+    if not rows:
+        raise ValueError(f"{res.episodes_csv} has no finished episode yet")
+    summary = summarize(rows)
+    errors = (res.path / "errors.jsonl").read_text(encoding="utf-8").splitlines() if (res.path / "errors.jsonl").exists() else []
+    (res.path / "summary.json").write_text(
+        json.dumps({"experiment": experiment, "episodes": len(rows), "errors": len(errors), "groups": summary}, indent=2),
+        encoding="utf-8",
+    )
+    figure_files = make_figures(res, experiment, summary) if figures else []
+    md = [f"# {experiment.get('name', 'experiment')}", "", experiment.get("description", "").strip(), "",
+          f"{len(rows)} episodes, {len(errors)} errors. Randomized variants: {experiment.get('randomized')}. "
+          f"Seeds {experiment['seed']}..{experiment['seed'] + experiment['episodes'] - 1}.", "",
+          comparison_table(summary), "", "## All metrics (means)", "", metrics_table(summary), ""]
+    md += [f"![{f.stem}](figures/{f.name})" for f in figure_files]
+    (res.path / "report.md").write_text("\n".join(md) + "\n", encoding="utf-8")
+    return summary
+
+
+def _bands(res: ResultsDir, scenario: str) -> dict[str, Any]:
+    path = res.path / "config" / f"scenario-{scenario}.yaml"
+    cfg = yaml.safe_load(path.read_text(encoding="utf-8")) if path.exists() else {}
+    return cfg.get("metrics", {"comfort_accel_mps2": [-0.981, 0.981], "comfort_jerk_mps3": [-1.25, 0.909],
+                               "hard_accel_mps2": [-1.96, 1.471]})
+
+
+def make_figures(res: ResultsDir, experiment: dict[str, Any], summary: dict[str, Any]) -> list[Path]:
+    import matplotlib  # noqa: PLC0415
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+
+    seeds = experiment.get("trace_seeds") or [experiment["seed"]]
+    files = []
+    for scenario, by_agent in summary.items():
+        bands = _bands(res, scenario)
+        for seed in seeds:
+            traces = {a: res.read_trace(scenario, a, seed) for a in by_agent}
+            traces = {a: t for a, t in traces.items() if t is not None}
+            if not traces:
+                continue
+            fig, axes = plt.subplots(4, 1, figsize=(8, 9), sharex=True)
+            _plot_traces(axes, traces, bands)
+            axes[0].set_title(f"{scenario}, seed {seed}")
+            axes[-1].set_xlabel("time [s]")
+            fig.tight_layout()
+            out = res.path / "figures" / f"{scenario}_seed{seed}.png"
+            out.parent.mkdir(parents=True, exist_ok=True)
+            fig.savefig(out, dpi=110)
+            plt.close(fig)
+            files.append(out)
+    return files
+
+
+def _plot_traces(axes, traces: dict[str, dict[str, np.ndarray]], bands: dict[str, Any]) -> None:
+    ego_half_length = 2.5
+    first = next(iter(traces.values()))
+    t0 = first["t_s"]
+    stop = first["stop_line_x_m"]
+    if np.any(np.isfinite(stop)):
+        axes[0].plot(t0, stop, "r--", lw=1, label="stop line (red)")
+    for name, tr in traces.items():
+        front = tr["x_m"] + ego_half_length
+        axes[0].plot(tr["t_s"], front, label=name)
+        axes[1].plot(tr["t_s"], tr["speed_mps"], label=name)
+        axes[2].plot(tr["t_s"], tr["accel_mps2"], label=name)
+        axes[3].plot(tr["t_s"], tr["jerk_mps3"], label=name, lw=0.8)
+    leader_limit = first["x_m"] + ego_half_length + first["front_gap_m"] - 5.0
+    axes[0].plot(t0, leader_limit, ":", color="grey", label="leader rear - 5 m")
+    for ax, key, label in ((axes[2], "comfort_accel_mps2", "comfort"), (axes[3], "comfort_jerk_mps3", "comfort")):
+        lo, hi = bands[key]
+        ax.axhspan(lo, hi, color="green", alpha=0.08, label=f"{label} band")
+    lo, hi = bands["hard_accel_mps2"]
+    for y in (lo, hi):
+        axes[2].axhline(y, color="k", ls="--", lw=0.8)
+    axes[0].set_ylabel("front bumper x [m]")
+    axes[1].set_ylabel("speed [m/s]")
+    axes[2].set_ylabel("accel [m/s²]")
+    axes[3].set_ylabel("jerk [m/s³]")
+    axes[3].set_ylim(-6, 6)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7, loc="lower right")

@@ -1,0 +1,206 @@
+"""Run episodes: one function, three executors (sequential, process pool, Ray).
+
+:func:`run_episode` is a pure function of its :class:`EpisodeTask` (scenario, seed, agent and
+overrides): it builds the env and the agent, runs the episode and returns one results row and
+the per-step trace. Every executor calls the same function, so identical tasks give identical
+rows everywhere - except the ``step_time_ms_*`` columns, which measure wall time.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Iterable, Iterator
+
+import gymnasium as gym
+import numpy as np
+
+import av_mpc_env
+from agents.base import make_agent
+from agents.evaluation.experiment import AgentSpec, Experiment
+from av_mpc_env.config import deep_merge
+
+EXECUTORS = ("sequential", "process", "ray")
+KEY_COLUMNS: tuple[str, ...] = ("scenario", "agent", "seed", "randomized")
+EXTRA_COLUMNS: tuple[str, ...] = (
+    "return",
+    "decision_steps",
+    "step_time_ms_mean",
+    "step_time_ms_p95",
+    "step_time_ms_max",
+    "solver_failures",
+    "fallbacks",
+)
+TIMING_COLUMNS: tuple[str, ...] = ("step_time_ms_mean", "step_time_ms_p95", "step_time_ms_max")
+COLUMNS: tuple[str, ...] = KEY_COLUMNS + av_mpc_env.METRIC_NAMES + EXTRA_COLUMNS
+
+
+@dataclass(frozen=True)
+class EpisodeTask:
+    """Everything one episode depends on (picklable, for process and Ray workers)."""
+
+    scenario: str
+    seed: int
+    agent: AgentSpec
+    randomized: bool = False
+    env_config: dict[str, Any] = field(default_factory=dict)
+    keep_trace: bool = False
+
+    @property
+    def key(self) -> tuple[str, str, int]:
+        return (self.scenario, self.agent.name, self.seed)
+
+
+@dataclass
+class EpisodeResult:
+    task: EpisodeTask
+    row: dict[str, Any]
+    trace: dict[str, np.ndarray] | None
+    agent_stats: dict[str, float]
+
+
+def tasks_of(exp: Experiment, trace_seeds: Iterable[int] | None = None, all_traces: bool = False) -> list[EpisodeTask]:
+    """The experiment's episodes, scenario-major, in agent order, seeds ascending."""
+    keep = set(trace_seeds if trace_seeds is not None else (exp.trace_seeds or (exp.seed,)))
+    return [
+        EpisodeTask(scenario, seed, agent, exp.randomized, exp.env_config(scenario), all_traces or seed in keep)
+        for scenario in exp.scenarios
+        for agent in exp.agents
+        for seed in exp.seeds
+    ]
+
+
+def run_episode(task: EpisodeTask) -> EpisodeResult:
+    """Run one episode of ``task.agent`` on ``task.scenario`` with ``task.seed``."""
+    agent = make_agent(task.agent.agent, task.agent.config)
+    obs_type = getattr(agent, "observation", "scene")
+    config = deep_merge(task.env_config, {"observation": {"type": obs_type}, "metrics": {"trace": task.keep_trace}})
+    env = gym.make(av_mpc_env.env_id(task.scenario, task.randomized), config=config)
+    try:
+        obs, info = env.reset(seed=task.seed)
+        agent.reset(env.observation_space, env.action_space, info)
+        times: list[float] = []
+        total_reward, steps = 0.0, 0
+        while True:
+            t0 = time.perf_counter()
+            action = agent.act(obs)
+            times.append(time.perf_counter() - t0)
+            obs, reward, terminated, truncated, info = env.step(action)
+            total_reward += float(reward)
+            steps += 1
+            if terminated or truncated:
+                break
+    finally:
+        env.close()
+    stats = dict(agent.stats())
+    ms = np.asarray(times) * 1e3
+    row: dict[str, Any] = {
+        "scenario": task.scenario,
+        "agent": task.agent.name,
+        "seed": task.seed,
+        "randomized": int(task.randomized),
+        **info["episode_metrics"],
+        "return": total_reward,
+        "decision_steps": steps,
+        "step_time_ms_mean": float(ms.mean()),
+        "step_time_ms_p95": float(np.percentile(ms, 95)),
+        "step_time_ms_max": float(ms.max()),
+        "solver_failures": float(stats.get("solver_failures", 0.0)),
+        "fallbacks": float(stats.get("fallbacks", 0.0)),
+    }
+    return EpisodeResult(task, row, info.get("episode_trace"), stats)
+
+
+def run_tasks(
+    tasks: list[EpisodeTask],
+    executor: str = "sequential",
+    workers: int = 1,
+    on_error: Callable[[EpisodeTask, BaseException], None] | None = None,
+) -> Iterator[EpisodeResult]:
+    """Yield results as episodes finish (in completion order for the parallel executors).
+
+    An episode that raises is reported to ``on_error`` (if given, else re-raised) and skipped,
+    so one broken agent does not lose the other results.
+    """
+    if executor not in EXECUTORS:
+        raise ValueError(f"unknown executor {executor!r}; choose one of {', '.join(EXECUTORS)}")
+    if executor == "sequential" or (executor == "process" and workers <= 1):
+        yield from _sequential(tasks, on_error)
+    elif executor == "process":
+        yield from _process_pool(tasks, workers, on_error)
+    else:
+        yield from _ray(tasks, workers, on_error)
+
+
+def _handle(task: EpisodeTask, exc: BaseException, on_error) -> None:
+    if on_error is None:
+        raise exc
+    on_error(task, exc)
+
+
+def _sequential(tasks, on_error) -> Iterator[EpisodeResult]:
+    for task in tasks:
+        try:
+            result = run_episode(task)
+        except Exception as exc:  # noqa: BLE001 - reported, the run goes on
+            _handle(task, exc, on_error)
+            continue
+        yield result
+
+
+def _init_worker() -> None:
+    # One BLAS/torch thread per worker process: the workers are the parallelism.
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    try:
+        import torch  # noqa: PLC0415
+
+        torch.set_num_threads(1)
+    except ImportError:
+        pass
+
+
+def _process_pool(tasks, workers, on_error) -> Iterator[EpisodeResult]:
+    import multiprocessing as mp  # noqa: PLC0415
+    from concurrent.futures import ProcessPoolExecutor, as_completed  # noqa: PLC0415
+
+    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"), initializer=_init_worker) as pool:
+        futures = {pool.submit(run_episode, t): t for t in tasks}
+        for fut in as_completed(futures):
+            try:
+                result = fut.result()
+            except Exception as exc:  # noqa: BLE001
+                _handle(futures[fut], exc, on_error)
+                continue
+            yield result
+
+
+def _ray(tasks, workers, on_error) -> Iterator[EpisodeResult]:
+    try:
+        import ray  # noqa: PLC0415
+    except ImportError as exc:
+        raise RuntimeError('the ray executor needs Ray: pip install -e ".[ray]"') from exc
+    started_here = not ray.is_initialized()
+    if started_here:
+        ray.init(num_cpus=max(workers, 1), include_dashboard=False, log_to_driver=False)
+    remote = ray.remote(num_cpus=1)(_ray_episode)
+    pending = {remote.remote(t): t for t in tasks}
+    try:
+        while pending:
+            done, _ = ray.wait(list(pending), num_returns=1)
+            ref = done[0]
+            task = pending.pop(ref)
+            try:
+                result = ray.get(ref)
+            except Exception as exc:  # noqa: BLE001
+                _handle(task, exc, on_error)
+                continue
+            yield result
+    finally:
+        if started_here:
+            ray.shutdown()
+
+
+def _ray_episode(task: EpisodeTask) -> EpisodeResult:
+    _init_worker()
+    return run_episode(task)
