@@ -112,8 +112,10 @@ class AMAgent:
         try:
             inst = self.instance(view)
             plan, source = self.mpc.plan(inst, self.decision_steps)
-        except (ArithmeticError, ValueError, IndexError) as exc:  # malformed obs: brake, don't raise
+        except Exception as exc:  # noqa: BLE001 - never raise inside an episode: brake instead
             inst, plan, source = None, None, f"fallback_error:{type(exc).__name__}"
+            self.mpc.counts["fallbacks"] += 1
+            self.mpc.counts["fallback_braking"] += 1
         self.sources[source] = self.sources.get(source, 0) + 1
         action = self._action(view, plan)
         self.last_plan = plan

@@ -118,7 +118,7 @@ class RecedingHorizonMPC:
             self.last_guess = guess  # kept so that benchmarks can record (instance, guess)
             plan, info = self.solver.solve(inst, guess)
             ok = info.ok and _finite(plan)
-        except (ArithmeticError, ValueError) as exc:  # e.g. NaN in the data: treat as failure
+        except Exception as exc:  # noqa: BLE001 - e.g. NaN in the data: a failure, not a crash
             info = SolveInfo(ok=False, status=f"error: {exc}")
             plan, ok = None, False
         self.last_info = info

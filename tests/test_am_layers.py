@@ -1,0 +1,143 @@
+"""AM-MPC layers on constructed instances (no simulator)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from agents.am_mpc.config import load_am_config
+from agents.am_mpc.instances import following_instance, free_road_instance, lane_change_instance
+from agents.am_mpc.joint import JointLayer, JointSCP
+from agents.am_mpc.layers import AngularLayer, VelocityLayer, localize
+from agents.am_mpc.model import MotionModel, collision_violation, ellipse_g, total_cost
+from agents.am_mpc.mpc import AlternatingMinimization
+
+
+@pytest.fixture(scope="module")
+def model() -> MotionModel:
+    return MotionModel(load_am_config({"actuator": {"model": "first_order", "tau_s": 0.5}}))
+
+
+@pytest.fixture(scope="module")
+def layers(model):
+    return AngularLayer(model), VelocityLayer(model)
+
+
+def test_layers_are_dpp(model, layers):
+    for layer in (*layers, JointLayer(model)):
+        assert layer.problem.is_dpp()
+        assert layer.problem.is_dcp()
+
+
+def test_fast_path_matches_cvxpy(model):
+    slow = MotionModel(load_am_config({"actuator": {"model": "first_order"}, "iteration": {"solver": "cvxpy"}}))
+    inst = lane_change_instance(model)
+    guess = model.lane_following_plan(inst)
+    for fast_layer, slow_layer in ((AngularLayer(model), AngularLayer(slow)), (VelocityLayer(model), VelocityLayer(slow))):
+        args = (inst, guess, 0.1) if isinstance(fast_layer, AngularLayer) else (inst, guess)
+        a, b = fast_layer.solve(*args), slow_layer.solve(*args)
+        assert a.ok and b.ok
+        np.testing.assert_allclose(a.v_c, b.v_c, atol=1e-4)
+        np.testing.assert_allclose(a.theta_dd, b.theta_dd, atol=1e-4)
+
+
+def test_velocity_layer_decreases_the_true_cost(model, layers):
+    """Exact model + conservative CCP rows: J never increases (block-coordinate step)."""
+    _, vel = layers
+    for inst, must_improve in ((following_instance(model), True), (lane_change_instance(model), False)):
+        plan = model.lane_following_plan(inst)
+        costs = [total_cost(model, inst, plan)]
+        for _ in range(3):
+            r = vel.solve(inst, plan)
+            assert r.ok
+            plan = model.rollout(inst, r.v_c, plan.theta_dd)
+            costs.append(total_cost(model, inst, plan))
+        assert all(b <= a + 1e-6 * max(1.0, abs(a)) for a, b in zip(costs, costs[1:])), costs
+        assert costs[-1] < costs[0] or not must_improve
+
+
+def test_angular_layer_decreases_its_cost(model, layers):
+    ang, _ = layers
+    inst = lane_change_instance(model, rear_gap_m=80.0)
+    plan = model.lane_following_plan(inst)
+    costs = [total_cost(model, inst, plan)]
+    for _ in range(4):
+        r = ang.solve(inst, plan, 0.05)
+        assert r.ok
+        plan = model.rollout(inst, plan.v_c, r.theta_dd)
+        costs.append(total_cost(model, inst, plan))
+    assert all(b < a for a, b in zip(costs, costs[1:])), costs
+
+
+def test_trust_region_bounds_the_heading_change(model, layers):
+    ang, _ = layers
+    inst = lane_change_instance(model, rear_gap_m=80.0)
+    plan = model.lane_following_plan(inst)
+    for trust in (0.01, 0.03):
+        r = ang.solve(inst, plan, trust)
+        assert r.ok
+        new = model.rollout(inst, plan.v_c, r.theta_dd)
+        change = np.abs(new.theta - plan.theta)
+        assert change.max() <= trust + 1e-6
+        assert change.max() >= 0.9 * trust  # the bound is active: the lane change wants more
+
+
+def test_velocity_layer_has_no_trust_region(model, layers):
+    """Structurally (no trust parameter) and in effect: one step moves v_c by > 10 m/s."""
+    _, vel = layers
+    names = {p.name() for p in vel.problem.parameters()}
+    assert not any("trust" in n for n in names), names
+    inst = free_road_instance(model, v0=10.0, v_desired=25.0)
+    plan = model.lane_following_plan(inst)
+    r = vel.solve(inst, plan)
+    assert r.ok
+    assert np.max(np.abs(r.v_c - plan.v_c)) > 10.0
+    assert abs(model.velocity(inst.v0, r.v_c)[-1] - 25.0) < 1.0
+
+
+def test_ccp_iterates_stay_feasible_for_the_true_ellipse(model, layers):
+    """The linearized ellipse under-estimates the convex g: a feasible start stays feasible."""
+    _, vel = layers
+    inst = following_instance(model, gap_m=30.0, leader_speed=12.0, v_desired=25.0)
+    plan = model.lane_following_plan(inst)
+    plan = model.rollout(inst, np.full(model.N, 12.0), plan.theta_dd)  # a safe start
+    assert collision_violation(plan, inst).max() == 0.0
+    for _ in range(4):
+        r = vel.solve(inst, plan)
+        assert r.ok
+        plan = model.rollout(inst, r.v_c, plan.theta_dd)
+        g = ellipse_g(plan.x, plan.y, inst.obstacles)
+        assert g.min() >= 1.0 - 1e-6
+    assert g.min() < 1.05  # the constraint is active, so the test is not vacuous
+
+
+def test_am_converges_and_respects_the_ellipse(model):
+    am = AlternatingMinimization(model)
+    for gap, reach in ((40.0, False), (80.0, True)):  # 40 m: the rear car blocks the lane
+        inst = lane_change_instance(model, rear_gap_m=gap)
+        plan, info = am.solve(inst, model.lane_following_plan(inst))
+        assert info.ok and 1 <= info.iterations <= model.config.iteration.max_iterations
+        assert info.cost < info.costs[0]
+        assert collision_violation(plan, inst).max() < 1e-6
+        assert (abs(plan.y[-1] - inst.y_target) < 0.5) == reach
+
+
+def test_joint_scp_solves_the_same_problem(model):
+    joint = JointSCP(model)
+    inst = following_instance(model)
+    plan, info = joint.solve(inst, model.lane_following_plan(inst))
+    assert info.ok and info.cost < info.costs[0]
+    assert collision_violation(plan, inst).max() < 1e-3
+
+
+def test_localize_keeps_the_cost(model):
+    inst = lane_change_instance(model)
+    from dataclasses import replace
+
+    shifted = replace(inst, x0=500.0, obstacles=replace(inst.obstacles, x=inst.obstacles.x + 500.0))
+    plan = model.lane_following_plan(shifted)
+    local = localize(shifted)
+    assert local.x0 == 0.0
+    assert total_cost(model, shifted, plan) == pytest.approx(
+        total_cost(model, local, model.rollout(local, plan.v_c, plan.theta_dd)), rel=1e-9
+    )

@@ -1,0 +1,35 @@
+"""Actuator identification: recover the env's first-order tau (and dead time)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from agents.am_mpc.sysid import StepResponse, fit_first_order, identify_actuator, simulate_first_order
+
+
+@pytest.mark.parametrize("tau, dead", [(0.3, 0.0), (0.8, 0.2)])
+def test_fit_recovers_a_synthetic_response(tau, dead):
+    dt, k = 0.1, 80
+    command = np.r_[np.full(10, 15.0), np.full(35, 15.5), np.full(35, 15.0)][:k]
+    truth = StepResponse(np.arange(k + 1) * dt, np.zeros(k + 1), command)
+    v = simulate_first_order(StepResponse(truth.t, np.full(k + 1, 15.0), command), tau, dead)
+    fit = fit_first_order(StepResponse(truth.t, v, command))
+    assert fit.tau_s == pytest.approx(tau, rel=0.02)
+    assert fit.dead_time_s == pytest.approx(dead, abs=0.02)
+
+
+@pytest.mark.parametrize("tau", [0.2, 0.5, 1.0])
+def test_identify_recovers_the_env_tau(tau):
+    pytest.importorskip("av_mpc_env.scenarios.base")
+    config = {"ego": {"actuator": {"model": "first_order", "tau_s": tau}}}
+    fit = identify_actuator("av_mpc_env/lane-change-v0", config)
+    assert fit.tau_s == pytest.approx(tau, rel=0.10)
+    assert fit.dead_time_s < 0.05
+
+
+def test_identify_recovers_a_dead_time():
+    config = {"ego": {"actuator": {"model": "first_order", "tau_s": 0.4, "dead_time_s": 0.2}}}
+    fit = identify_actuator("av_mpc_env/leader-braking-v0", config)
+    assert fit.tau_s == pytest.approx(0.4, rel=0.10)
+    assert fit.dead_time_s == pytest.approx(0.2, abs=0.03)
