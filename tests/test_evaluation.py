@@ -1,0 +1,117 @@
+"""The evaluation CLI end to end: columns, determinism across executors, resume, bad input."""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import pytest
+
+import av_mpc_env
+from agents.evaluation.cli import main
+from agents.evaluation.runner import COLUMNS, TIMING_COLUMNS
+
+FAST = ["--scenario", "leader-braking", "--scenario", "rear-approach", "--agent", "idm-follower", "--agent", "idm",
+        "--episodes", "2", "--randomized", "--quiet", "--no-figures"]
+
+
+def _rows(out: Path) -> list[dict[str, str]]:
+    with open(out / "episodes.csv", newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def _deterministic(rows: list[dict[str, str]]) -> list[tuple]:
+    return [tuple(v for k, v in r.items() if k not in TIMING_COLUMNS) for r in rows]
+
+
+def test_evaluate_writes_every_column_with_finite_metrics(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    assert main(["evaluate", *FAST, "--out", str(out)]) == 0
+    rows = _rows(out)
+    assert len(rows) == 2 * 2 * 2
+    assert tuple(rows[0]) == COLUMNS
+    for name in av_mpc_env.METRIC_NAMES + ("step_time_ms_mean", "step_time_ms_p95", "solver_failures", "fallbacks"):
+        assert all(math.isfinite(float(r[name])) for r in rows), name
+    assert {(r["scenario"], r["agent"], r["seed"]) for r in rows} == {
+        (s, a, k) for s in ("leader-braking", "rear-approach") for a in ("idm-follower", "idm") for k in ("0", "1")
+    }
+    for f in ("summary.json", "report.md", "experiment.yaml", "config/scenario-leader-braking.yaml",
+              "config/agent-idm.yaml", "traces/leader-braking/idm/seed0.csv"):
+        assert (out / f).exists(), f
+    assert main(["report", str(out), "--no-figures"]) == 0
+
+
+def test_identical_rows_across_executors(tmp_path: Path) -> None:
+    assert main(["evaluate", *FAST, "--out", str(tmp_path / "seq")]) == 0
+    assert main(["evaluate", *FAST, "--workers", "2", "--executor", "process", "--out", str(tmp_path / "proc")]) == 0
+    seq, proc = _rows(tmp_path / "seq"), _rows(tmp_path / "proc")
+    assert _deterministic(seq) == _deterministic(proc)
+    assert (tmp_path / "seq" / "traces/rear-approach/idm/seed0.csv").read_bytes() == (
+        tmp_path / "proc" / "traces/rear-approach/idm/seed0.csv").read_bytes()
+
+
+def test_identical_rows_under_ray(tmp_path: Path) -> None:
+    pytest.importorskip("ray")
+    args = ["evaluate", "--scenario", "leader-braking", "--agent", "idm", "--episodes", "2", "--quiet", "--no-figures"]
+    assert main([*args, "--out", str(tmp_path / "seq")]) == 0
+    assert main([*args, "--executor", "ray", "--workers", "2", "--out", str(tmp_path / "ray")]) == 0
+    assert _deterministic(_rows(tmp_path / "seq")) == _deterministic(_rows(tmp_path / "ray"))
+
+
+def test_interrupted_run_resumes_without_duplicates(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    assert main(["evaluate", *FAST, "--out", str(out)]) == 0
+    full = _rows(out)
+    # simulate an interruption after three episodes: keep the header and three rows
+    lines = (out / "episodes.csv").read_text().splitlines()
+    (out / "episodes.csv").write_text("\n".join(lines[:4]) + "\n")
+    assert main(["evaluate", *FAST, "--out", str(out)]) == 2  # refuses to overwrite without --resume
+    assert main(["evaluate", *FAST, "--out", str(out), "--resume"]) == 0
+    resumed = _rows(out)
+    assert len(resumed) == len(full)
+    assert _deterministic(resumed) == _deterministic(full)
+
+
+def test_resume_refuses_a_different_experiment(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "run"
+    assert main(["evaluate", *FAST, "--out", str(out)]) == 0
+    three_seeds = [a if a != "2" else "3" for a in FAST]
+    assert main(["evaluate", *three_seeds, "--out", str(out), "--resume"]) == 2
+    assert "different experiment" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--agent", "mpc-magic"], "unknown agent 'mpc-magic'; available agents:"),
+        (["--scenario", "moon-landing"], "unknown scenario 'moon-landing'; available: cut-in"),
+        (["--agent", "rl:/nonexistent/model.zip"], "/nonexistent/model.zip"),
+        (["--experiment", "no-such-experiment"], "experiment file not found"),
+        (["--episodes", "0"], "episodes"),
+    ],
+)
+def test_bad_arguments_exit_non_zero_naming_the_problem(tmp_path: Path, capsys, args, message) -> None:
+    code = main(["evaluate", *args, "--quiet", "--out", str(tmp_path / "x")])
+    assert code != 0
+    assert message in capsys.readouterr().err
+
+
+def test_bad_experiment_yaml_names_the_key(tmp_path: Path, capsys) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: bad\nscenarios: [cut-in]\nagents: [pd]\nepisodez: 3\n")
+    assert main(["evaluate", "--experiment", str(bad), "--quiet", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert "unknown key(s) 'episodez'" in err and "episodes" in err
+    broken = tmp_path / "broken.yaml"
+    broken.write_text("name: [unclosed\n")
+    assert main(["evaluate", "--experiment", str(broken), "--quiet", "--out", str(tmp_path / "y")]) == 2
+    assert "invalid YAML" in capsys.readouterr().err
+
+
+def test_help_explains_every_subcommand(capsys) -> None:
+    for sub in ("evaluate", "train", "report"):
+        with pytest.raises(SystemExit) as exc:
+            main([sub, "--help"])
+        assert exc.value.code == 0
+        assert "usage: av-mpc " + sub in capsys.readouterr().out
