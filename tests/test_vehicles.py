@@ -77,3 +77,19 @@ def test_ego_state_is_readable_on_the_vehicle_and_in_the_scene() -> None:
     assert view.ego("accel_command_mps2") == pytest.approx(ego.actuator.command) == pytest.approx(1.0)
     assert 0.0 < ego.actuator.accel_mps2 < 1.0  # lagging behind the command
     assert np.isfinite(view.ego("yaw_rate_radps"))
+
+
+def test_background_traffic_is_lagged_idm_and_never_reverses() -> None:
+    from av_mpc_env.vehicles import LaggedIDMVehicle
+
+    env = _make(traffic={"count": 6, "x_range_m": [-80.0, 250.0], "actuator": {"model": "first_order", "tau_s": 0.4}},
+                observation={"type": "scene"})
+    env.reset(seed=1)
+    traffic = [v for v in env.unwrapped.road.vehicles if isinstance(v, LaggedIDMVehicle)]
+    assert len(traffic) == 6
+    assert all(v.actuator.config.tau_s == 0.4 for v in traffic)
+    hold = env.unwrapped.action_scale.to_action(0.0, 0.0)
+    for _ in range(60):
+        obs, *_ , info = env.step(hold)
+        assert all(v.speed >= 0.0 for v in env.unwrapped.road.vehicles)
+    assert any(abs(v.accel_mps2) > 0.0 for v in traffic)  # they are driving, not parked

@@ -1,0 +1,72 @@
+"""Episode metrics on constructed samples with known answers."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from av_mpc_env.env_config import MetricsConfig
+from av_mpc_env.metrics import METRIC_NAMES, MetricsRecorder, StepSample
+
+DT = 0.02
+
+
+def _record(accels, speeds=None, front_gaps=None, overrun=None, event_time_s=0.0) -> dict[str, float]:
+    n = len(accels)
+    speeds = speeds if speeds is not None else [10.0] * n
+    rec = MetricsRecorder(MetricsConfig(), DT, max_steps=n, event_time_s=event_time_s)
+    x = 0.0
+    for i in range(n):
+        gap = math.nan if front_gaps is None else front_gaps[i]
+        rec.record(StepSample(x, 0.0, speeds[i], accels[i], accels[i], gap, 1.0 if front_gaps else 0.0,
+                              math.nan, 0.0, 0.0 if overrun is None else overrun[i]), collision=False)
+        x += speeds[i] * DT
+    return rec.episode_metrics()
+
+
+def test_names_and_finiteness() -> None:
+    m = _record([0.0] * 10)
+    assert tuple(m) == METRIC_NAMES
+    assert all(math.isfinite(v) for v in m.values())
+    assert m["min_front_gap_m"] == 200.0 and m["min_ttc_s"] == 100.0  # caps when nobody is there
+
+
+def test_comfort_band_deviation_and_time() -> None:
+    # half the samples at -1.481 (0.5 below the comfort band), half inside
+    m = _record([-1.481] * 50 + [-0.5] * 50)
+    assert m["comfort_accel_time_s"] == pytest.approx(50 * DT)
+    assert m["accel_dev_rms"] == pytest.approx(math.sqrt(0.5 * 0.5**2))
+    assert m["max_abs_accel"] == pytest.approx(1.481)
+    assert m["hard_accel_violations"] == 0.0
+
+
+def test_hard_violations_count_excursions() -> None:
+    a = [0.0] * 10 + [-2.5] * 5 + [0.0] * 10 + [-2.2] * 3 + [0.0] * 5
+    assert _record(a)["hard_accel_violations"] == 2.0
+
+
+def test_jerk_is_the_finite_difference() -> None:
+    a = list(np.arange(20) * 0.02)  # +0.02 m/s^2 per step = 1 m/s^3
+    m = _record(a)
+    assert m["max_abs_jerk"] == pytest.approx(1.0)
+    assert m["rms_jerk"] == pytest.approx(1.0)
+    assert m["jerk_dev_rms"] == pytest.approx(1.0 - 0.909)
+
+
+def test_overshoot_and_sign_changes_after_the_event() -> None:
+    # speed steps from 20 down to 10, undershoots to 9 then settles at 10: 10 % overshoot
+    v = [20.0] * 10 + list(np.linspace(20, 9, 20)) + list(np.linspace(9, 10, 10)) + [10.0] * 20
+    a = [0.3, -0.3] * 5 + [-1.0] * 20 + [0.5] * 10 + [0.0] * 20  # oscillation before the event is ignored
+    m = _record(a, speeds=v, event_time_s=10 * DT)
+    assert m["speed_overshoot_pct"] == pytest.approx(10.0)
+    assert m["accel_sign_changes"] == 1.0
+
+
+def test_gaps_ttc_and_overrun() -> None:
+    gaps = [30.0 - i for i in range(20)]
+    m = _record([0.0] * 20, front_gaps=gaps, overrun=[0.0] * 19 + [0.7])
+    assert m["min_front_gap_m"] == pytest.approx(11.0)
+    assert m["min_ttc_s"] == pytest.approx(11.0)  # closing at 1 m/s
+    assert m["stop_line_overrun_m"] == pytest.approx(0.7)
