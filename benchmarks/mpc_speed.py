@@ -12,7 +12,9 @@ the 7 s horizon. Methods:
   cvxpy DPP       ``problem.solve(solver=CLARABEL)`` with new parameter values (DPP cache)
   cvxpy rebuild   build the CVXPY problem and solve it, every instance
 
-Ratios are to ``clarabel new`` measured in the same run. Usage::
+Methods run interleaved per instance, so machine load affects all of them alike. Ratios are to
+``clarabel new`` measured in the same run; ``max|du|`` and ``max rel dJ`` (relative to max(|J|, 1)) compare each optimum
+with CVXPY's ``problem.solve`` (Clarabel). Usage::
 
     python benchmarks/mpc_speed.py [--steps 30 50 100] [--instances 300] [--rebuild 15]
 """
@@ -62,86 +64,92 @@ def record_instances() -> tuple[list, str]:
 def qp_args(mpc: SpeedShapingMPC, obs) -> tuple:
     """MPC parameters for one observation, exactly as the agent computes them."""
     agent_cfg = ReferenceConfig()
-    ref = build_reference(SceneView(obs), time_grid(mpc.cfg.horizon_s, mpc.N), agent_cfg, mpc.cfg.a_s_min_mps2)
+    c = mpc.cfg
+    ref = build_reference(SceneView(obs), time_grid(c.horizon_s, mpc.N), agent_cfg, c.a_s_min_mps2, c.u_s_min_mps3)
     v0, a0 = max(float(obs["ego"][3]), 0.0), float(obs["ego"][4])
     x0 = np.array([0.0, v0, max(a0, -v0 / mpc.dt_h)])
     return x0, np.vstack([ref.d_t, ref.v_t, ref.a_t]), ref.d_bar[1:], ref.v_bar[1:]
 
 
-def timed(fn: Callable[[int], object], n: int, repeat: int = 1) -> list[float]:
-    """Per-call wall times [ms] of ``fn(i)`` for i < n (best of ``repeat`` per call)."""
-    out = []
-    for i in range(n):
-        best = np.inf
-        for _ in range(repeat):
-            t0 = time.perf_counter()
-            fn(i)
-            best = min(best, time.perf_counter() - t0)
-        out.append(1e3 * best)
-    return out
+def bench_n(n_steps: int, instances: list, n_rebuild: int) -> list[tuple[str, list[float], float, float]]:
+    """All methods for one N, interleaved per instance (machine load hits all alike).
 
-
-def bench_n(n_steps: int, instances: list, n_rebuild: int) -> list[tuple[str, list[float], float]]:
-    """All methods for one N; returns (name, times [ms], max |u - u_cvxpy|)."""
+    :returns: rows (name, times [ms], max |u - u_cvxpy| [m/s^3], max relative objective error).
+    """
     import clarabel
 
     cfg = replace(MPCConfig(), n_steps=n_steps)
     mpc = SpeedShapingMPC(cfg, "multiple")
     args = [qp_args(mpc, o) for o in instances]
-    n = len(args)
-    # CVXPY reference optima (and the precomputed Clarabel data for the direct solves)
-    u_ref, qb = [], []
-    for a in args:
-        mpc.set_parameters(*a)
-        u_ref.append(mpc.solve_cvxpy("clarabel").u)
-        qb.append(mpc.fast.q_b(mpc.fast.stack()))
-    rows = []
-
-    def err(us: list) -> float:
-        return max(float(np.max(np.abs(u - r))) if u is not None else np.inf for u, r in zip(us, u_ref))
-
     f = mpc.fast
-    settings = mpc.qp.settings
+    ref_u, ref_j, qb, ps = [], [], [], []
+    for a in args:  # CVXPY optima (checking only) and the precomputed data of the direct solves
+        mpc.set_parameters(*a)
+        sol = mpc.solve_cvxpy("clarabel")
+        ref_u.append(sol.u)
+        ref_j.append(sol.objective)
+        ps.append(f.stack())
+        qb.append(f.q_b(ps[-1]))
     cones = [clarabel.ZeroConeT(f.n_eq), clarabel.NonnegativeConeT(f.n_ineq)]
-    sols: list = [None] * n
-
-    def clarabel_new(i: int) -> None:
-        s = clarabel.DefaultSolver(f.P_triu, qb[i][0], f.A, qb[i][1], cones, settings).solve()
-        sols[i] = f.value(np.asarray(s.x), mpc.u)
-
-    rows.append(("clarabel new", timed(clarabel_new, n), err(sols)))
+    settings = mpc.qp.settings
     persistent = clarabel.DefaultSolver(f.P_triu, qb[0][0], f.A, qb[0][1], cones, settings)
-
-    def clarabel_upd(i: int) -> None:
-        persistent.update(q=qb[i][0], b=qb[i][1])
-        sols[i] = f.value(np.asarray(persistent.solve().x), mpc.u)
-
-    rows.append(("clarabel upd", timed(clarabel_upd, n), err(sols)))
-    for solver in ("clarabel", "piqp", "daqp"):
-        m = mpc if solver == "clarabel" else SpeedShapingMPC(replace(cfg, solver=solver), "multiple")
-
-        def fast(i: int, m: SpeedShapingMPC = m) -> None:
-            sols[i] = m.solve(*args[i]).u
-
-        rows.append((f"fast/{solver}", timed(fast, n), err(sols)))
+    others = {s: SpeedShapingMPC(replace(cfg, solver=s), "multiple") for s in ("piqp", "daqp")}
+    cvx = SpeedShapingMPC(replace(cfg, backend="cvxpy"), "multiple")
     agent = make_multiple_slack({"mpc": {"n_steps": n_steps}})
     agent.reset(*toy_spaces(), toy_info())
-    rows.append(("agent step", timed(lambda i: agent.act(instances[i]), n), np.nan))
-    cvx = SpeedShapingMPC(replace(cfg, backend="cvxpy"), "multiple")
 
-    def cvxpy_dpp(i: int) -> None:
+    def direct(solver, i: int) -> tuple[np.ndarray, float]:
+        z = np.asarray(solver.solve().x)
+        return f.value(z, mpc.u), f.objective(z, ps[i])
+
+    def clarabel_new(i: int):
+        return direct(clarabel.DefaultSolver(f.P_triu, qb[i][0], f.A, qb[i][1], cones, settings), i)
+
+    def clarabel_upd(i: int):
+        persistent.update(q=qb[i][0], b=qb[i][1])
+        return direct(persistent, i)
+
+    def fast(m: SpeedShapingMPC) -> Callable[[int], tuple]:
+        def run(i: int):
+            sol = m.solve(*args[i])
+            return sol.u, sol.objective
+
+        return run
+
+    def cvxpy_dpp(i: int):
         cvx.set_parameters(*args[i])
-        sols[i] = cvx.solve_cvxpy("clarabel").u
+        sol = cvx.solve_cvxpy("clarabel")
+        return sol.u, sol.objective
 
-    rows.append(("cvxpy DPP", timed(cvxpy_dpp, n), err(sols)))
-    idx = np.linspace(0, n - 1, n_rebuild).astype(int)
-
-    def rebuild(j: int) -> None:
+    methods: dict[str, Callable[[int], tuple | None]] = {
+        "clarabel new": clarabel_new,
+        "clarabel upd": clarabel_upd,
+        "fast/clarabel": fast(mpc),
+        "fast/piqp": fast(others["piqp"]),
+        "fast/daqp": fast(others["daqp"]),
+        "agent step": lambda i: agent.act(instances[i]) and None,
+        "cvxpy DPP": cvxpy_dpp,
+    }
+    times = {k: [] for k in methods}
+    du = {k: 0.0 for k in methods}
+    dj = {k: 0.0 for k in methods}
+    for i in range(len(args)):
+        for name, fn in methods.items():
+            t0 = time.perf_counter()
+            out = fn(i)
+            times[name].append(1e3 * (time.perf_counter() - t0))
+            if out is not None:
+                du[name] = max(du[name], float(np.max(np.abs(out[0] - ref_u[i]))))
+                dj[name] = max(dj[name], abs(out[1] - ref_j[i]) / max(abs(ref_j[i]), 1.0))
+    rows = [(k, times[k], du[k] if k != "agent step" else np.nan, dj[k] if k != "agent step" else np.nan) for k in methods]
+    rebuild_t = []
+    for j in np.linspace(0, len(args) - 1, n_rebuild).astype(int):
+        t0 = time.perf_counter()
         m = SpeedShapingMPC(replace(cfg, backend="cvxpy"), "multiple")
-        m.set_parameters(*args[idx[j]])
+        m.set_parameters(*args[j])
         m.problem.solve(solver=cp.CLARABEL)
-
-    rows.append(("cvxpy rebuild", timed(rebuild, n_rebuild), np.nan))
+        rebuild_t.append(1e3 * (time.perf_counter() - t0))
+    rows.append(("cvxpy rebuild", rebuild_t, np.nan, np.nan))
     return rows
 
 
@@ -158,10 +166,10 @@ def main() -> None:
         rows = bench_n(n_steps, instances, opts.rebuild)
         base = statistics.median(rows[0][1])
         print(f"\nN = {n_steps} (dt_h = {7.0 / n_steps:.3f} s)")
-        print(f"{'method':<15}{'median':>9}{'p95':>9}{'max':>9}{'x clarabel new':>16}{'max|du|':>11}")
-        for name, times, e in rows:
+        print(f"{'method':<15}{'median':>9}{'p95':>9}{'max':>9}{'x clarabel new':>16}{'max|du|':>11}{'max rel dJ':>12}")
+        for name, times, e, ej in rows:
             med, p95 = statistics.median(times), float(np.percentile(times, 95))
-            print(f"{name:<15}{med:>9.3f}{p95:>9.3f}{max(times):>9.2f}{med / base:>16.2f}{e:>11.1e}")
+            print(f"{name:<15}{med:>9.3f}{p95:>9.3f}{max(times):>9.2f}{med / base:>16.2f}{e:>11.1e}{ej:>12.1e}")
 
 
 if __name__ == "__main__":

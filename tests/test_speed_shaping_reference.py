@@ -103,3 +103,15 @@ def test_stop_line_velocity_limit_near_line_while_red_only():
     assert red.v_bar[-1] == pytest.approx(0.5 / 3.6) and red.v_bar[0] == pytest.approx(11.11)
     green = R.build_reference(SceneView(make_scene(ego, stop_line_x_m=180.0, red=False)), T, CFG, -0.981)
     assert np.allclose(green.v_bar, 11.11) and np.all(green.d_bar >= R.NO_LIMIT)
+
+
+def test_velocity_limit_never_asks_more_than_comfortable_braking():
+    # rolling at 0.47 m/s and -1 m/s^2 when the target has already arrived at the line
+    ego = {"x_m": 147.0, "speed_mps": 0.47, "accel_mps2": -1.0}
+    ref = R.build_reference(SceneView(make_scene(ego, stop_line_x_m=150.0)), T, CFG, -0.981, -1.25)
+    v_brake = R.comfortable_braking_speed(0.47, -1.0, T, -0.981, -1.25)
+    assert np.all(ref.v_bar >= v_brake - 1e-12) and ref.v_bar[1] > CFG.v_bar_stop_mps
+    assert ref.v_bar[-1] == pytest.approx(CFG.v_bar_stop_mps)
+    # above the speed limit: down along the comfortable envelope, not at once
+    fast = R.build_reference(SceneView(make_scene({"speed_mps": 15.0})), T, CFG, -0.981, -1.25)
+    assert fast.v_bar[1] > 11.11 and fast.v_bar[-1] == pytest.approx(11.11)

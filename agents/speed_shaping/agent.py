@@ -101,7 +101,7 @@ class SpeedShapingAgent:
     def _decide(self, view: SceneView) -> float:
         """Acceleration command [m/s^2] for this decision."""
         c = self.cfg.mpc
-        ref = build_reference(view, self.t_grid, self.cfg.reference, c.a_s_min_mps2)
+        ref = build_reference(view, self.t_grid, self.cfg.reference, c.a_s_min_mps2, c.u_s_min_mps3)
         a0 = view.ego("accel_mps2")
         v0 = max(view.ego("speed_mps"), 0.0)
         # A car that stops within the first horizon step is then held at v = 0: the model's

@@ -154,7 +154,7 @@ class SpeedShapingMPC:
 
     def solve_cvxpy(self, solver: str | None = None) -> MPCSolution:
         """``problem.solve`` on the current parameter values (DPP cache: no re-canonicalization)."""
-        name = {"clarabel": cp.CLARABEL, "piqp": cp.PIQP}[solver or self.cfg.solver]
+        name = {"piqp": cp.PIQP}.get(solver or self.cfg.solver, cp.CLARABEL)  # daqp: no CVXPY QP path
         t0 = time.perf_counter()
         try:
             self.problem.solve(solver=name)

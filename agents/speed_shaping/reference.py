@@ -111,29 +111,39 @@ def _ramp(v0: float, v_cruise: float, t: np.ndarray, a_up: float, b: float) -> n
     return np.maximum(v0 - b * t, v_cruise)
 
 
+def comfortable_braking_speed(v0: float, a0: float, t: np.ndarray, a_s_min: float, u_s_min: float) -> np.ndarray:
+    """Speed [m/s] on the grid when braking from (v0, a0) with the comfortable jerk and
+    deceleration: ``a(t) = max(a0 + u_s_min t, min(a0, a_s_min))``, ``v >= 0``. (N+1,)."""
+    a = np.maximum(a0 + u_s_min * t, min(a0, a_s_min))
+    v = v0 + np.concatenate(([0.0], np.cumsum(0.5 * (a[1:] + a[:-1]) * np.diff(t))))
+    return np.maximum(v, 0.0)
+
+
 def cc_limits(
-    v0: float,
+    v_brake: np.ndarray,
     v_limit: float,
     d_stop_line: float | None,
     t_e: float,
     d_t: np.ndarray,
     t: np.ndarray,
     cfg: ReferenceConfig,
-    a_s_min: float,
 ) -> tuple[np.ndarray, np.ndarray]:
     """CC limits ``d_bar_cc`` and ``v_bar_cc`` on the grid, shapes (N+1,).
 
-    ``v_bar_cc`` is the speed limit; a car already above it may come down at the comfortable
-    deceleration ``a_s_min`` (otherwise (9) would be infeasible at k = 1). While red it is
-    ``v_bar_stop_mps`` (0.5 km/h) from the target's arrival ``t_e`` on, where the target
-    ``d_t`` is within ``stop_zone_m`` of the line, "so that the vehicle can stop immediately".
+    ``v_bar_cc`` is the speed limit while cruising and ``v_bar_stop_mps`` (0.5 km/h) while
+    red from the target's arrival ``t_e`` on, where the target ``d_t`` is within
+    ``stop_zone_m`` of the line, "so that the vehicle can stop immediately". Neither may ask
+    for more than comfortable braking from the current state (``v_brake``, from
+    :func:`comfortable_braking_speed`): a car above the limit, or still rolling when the target
+    has arrived, comes down along that envelope, else (9) would be infeasible (a hard limit
+    that no jerk-limited car can meet is a modelling artefact, not safety).
     """
-    v_bar = np.maximum(v_limit, v0 + a_s_min * t)
+    v_bar = np.full_like(t, v_limit)
     if d_stop_line is None:
-        return np.full_like(t, NO_LIMIT), v_bar
+        return np.full_like(t, NO_LIMIT), np.maximum(v_bar, v_brake)
     near = (t >= t_e - 1e-9) & (d_t >= d_stop_line - cfg.stop_margin_m - cfg.stop_zone_m)
     v_bar = np.where(near, cfg.v_bar_stop_mps, v_bar)
-    return np.full_like(t, d_stop_line), v_bar
+    return np.full_like(t, d_stop_line), np.maximum(v_bar, v_brake)
 
 
 # ---------------------------------------------------------------------------------- ACC ---
@@ -237,10 +247,13 @@ def combine(
     return Reference(t, d_t, v_t, a_t, d_bar, v_bar_cc.copy(), v_t_cc, v_t_acc, leader)
 
 
-def build_reference(view: SceneView, t: np.ndarray, cfg: ReferenceConfig, a_s_min: float) -> Reference:
+def build_reference(
+    view: SceneView, t: np.ndarray, cfg: ReferenceConfig, a_s_min: float = -0.981, u_s_min: float = -1.25
+) -> Reference:
     """CC + ACC + combination for one ``scene`` observation on the grid ``t`` (N+1,) [s].
 
-    :param a_s_min: comfortable deceleration [m/s^2], used when the ego is above the limit.
+    :param a_s_min: comfortable deceleration [m/s^2] and ``u_s_min`` comfortable jerk
+        [m/s^3]: the envelope below which ``v_bar`` never asks the car to brake.
     """
     v0 = max(view.ego("speed_mps"), 0.0)
     half = 0.5 * view.ego("length_m")
@@ -258,7 +271,8 @@ def build_reference(view: SceneView, t: np.ndarray, cfg: ReferenceConfig, a_s_mi
         v_t_acc, d_bar_acc = acc_profile(v0, half, leader, t, cfg)
     v_t = np.minimum(v_t_cc, v_t_acc)
     d_t = np.concatenate(([0.0], np.cumsum(0.5 * (v_t[1:] + v_t[:-1]) * np.diff(t))))
-    d_bar_cc, v_bar_cc = cc_limits(v0, v_limit, d_line, t_e, d_t, t, cfg, a_s_min)
+    v_brake = comfortable_braking_speed(v0, view.ego("accel_mps2"), t, a_s_min, u_s_min)
+    d_bar_cc, v_bar_cc = cc_limits(v_brake, v_limit, d_line, t_e, d_t, t, cfg)
     return combine(t, v_t_cc, v_t_acc, d_bar_cc, d_bar_acc, v_bar_cc, leader)
 
 
