@@ -7,7 +7,8 @@ An experiment is a YAML file in ``configs/experiments/`` (see ``paper-cut-in.yam
     randomized: false            # true: the scenarios' randomized variants
     agents:                      # a registered name, or a mapping with a label and overrides
       - pd
-      - {agent: mpc-no-penalty, label: mpc-no-penalty-tight, config: {a_min: -0.981}}
+      - {agent: mpc-no-penalty, label: mpc-no-penalty-tight, config: {mpc: {a_min_mps2: -0.981}}}
+      - {agent: ppo, scenarios: [cut-in]}   # only where a model was trained
     episodes: 1                  # seeds seed .. seed + episodes - 1, the same for every agent
     seed: 0
     env: {}                      # overrides of every scenario's config
@@ -35,6 +36,10 @@ class AgentSpec:
     agent: str
     label: str | None = None  # the name in tables and figures; default: the agent name
     config: dict[str, Any] = field(default_factory=dict)
+    scenarios: tuple[str, ...] = ()  # run only on these scenarios (e.g. an RL model's); () = all
+
+    def runs_on(self, scenario: str) -> bool:
+        return not self.scenarios or scenario in self.scenarios
 
     @property
     def name(self) -> str:

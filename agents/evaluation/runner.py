@@ -67,6 +67,7 @@ def tasks_of(exp: Experiment, trace_seeds: Iterable[int] | None = None, all_trac
         EpisodeTask(scenario, seed, agent, exp.randomized, exp.env_config(scenario), all_traces or seed in keep)
         for scenario in exp.scenarios
         for agent in exp.agents
+        if agent.runs_on(scenario)
         for seed in exp.seeds
     ]
 
