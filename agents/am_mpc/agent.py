@@ -73,6 +73,7 @@ class AMAgent:
         self._issued: deque[float] = deque(maxlen=max(1, self.model.delay_steps))
         self._reached_target = False
         self.last_plan = None
+        self.last_instance: Instance | None = None
 
     # ------------------------------------------------------------------ set-up
     def identify(self, env_id: str, env_config: dict[str, Any] | None = None) -> ActuatorFit:
@@ -111,6 +112,7 @@ class AMAgent:
         view = SceneView(obs)
         try:
             inst = self.instance(view)
+            self.last_instance = inst  # what was solved (benchmarks record it)
             plan, source = self.mpc.plan(inst, self.decision_steps)
         except Exception as exc:  # noqa: BLE001 - never raise inside an episode: brake instead
             inst, plan, source = None, None, f"fallback_error:{type(exc).__name__}"

@@ -70,7 +70,6 @@ class JointLayer(_Layer):
             y[1:] == y[:-1] + cp.multiply(self.sth, v[:-1]) + cp.multiply(self.vc_, th[:-1]) + self.oy,
             vc >= 0,
             vc <= lim.v_max_mps,
-            v[1 + d :] <= lim.v_max_mps,
             acc[d:] >= lim.a_min_mps2,
             acc[d:] <= lim.a_max_mps2,
             cp.abs(thd[1:]) <= lim.yaw_rate_max_radps,

@@ -297,10 +297,15 @@ class VelocityLayer(_Layer):
         v[i+1] = alpha v[i] + (1 - alpha) u[i],  u = [issued commands (dead time), v_c]
         x[i+1] = x[i] + v[i] cos(th_hat[i]) dt,  y[i+1] = y[i] + v[i] sin(th_hat[i]) dt
 
-    Constraints: 0 <= v_c <= v_max, v <= v_max, a_min dt <= v[i+1] - v[i] <= a_max dt (rows
-    the commands can still influence, i >= d), curvature kappa_max v[i] >= |theta_d_hat[i]|
-    [ours: the angular layer's curvature row seen from the velocity side, so the next angular
-    layer stays feasible], CCP-linearized collision rows with slack, road edges.
+    Constraints: 0 <= v_c <= v_max (hence 0 <= v <= v_max: v is a convex combination of v0
+    and the commands), a_min dt <= v[i+1] - v[i] <= a_max dt (rows the commands can still
+    influence, i >= d), CCP-linearized collision rows with slack, road edges, stop line.
+    As in the paper, the curvature row lives in the angular layer only [we tried the mirrored
+    row kappa v >= |theta_d_hat| here: it deadlocks the alternation at low speed, where the
+    fixed yaw rate forbids stopping]. The next angular layer stays feasible because the speed
+    can drop by at most |a_min| dt per step, so its bound kappa v shrinks by at most
+    kappa |a_min| dt = 0.09 rad/s per step, less than the theta_dd_max dt = 0.1 rad/s the yaw
+    rate can follow (with the default limits).
     Objective: every term of J that depends on v (speed tracking, acceleration, jerk,
     command rate, and — through the positions — lateral tracking and the goal cost (8)).
     """
@@ -314,7 +319,6 @@ class VelocityLayer(_Layer):
         self.v_desired = cp.Parameter(name="v_desired")
         self.cth = cp.Parameter(N, name="cos_theta_dt")
         self.sth = cp.Parameter(N, name="sin_theta_dt")
-        self.v_curv = cp.Parameter(N - d, nonneg=True, name="v_curv")  # |theta_d_hat| / kappa
         self.past = cp.Parameter(d, name="past_commands") if d > 0 else None
         self.v_c = cp.Variable(N, name="v_c")
         self.v = cp.Variable(N + 1, name="v")
@@ -328,8 +332,6 @@ class VelocityLayer(_Layer):
             y[1:] == y[:-1] + cp.multiply(self.sth, v[:-1]),
             vc >= 0,
             vc <= lim.v_max_mps,
-            v[1 + d :] <= lim.v_max_mps,
-            v[1 + d :] >= self.v_curv,
             acc[d:] >= lim.a_min_mps2,
             acc[d:] <= lim.a_max_mps2,
         ]
@@ -344,7 +346,6 @@ class VelocityLayer(_Layer):
         self.v0.value, self.a0.value, self.v_desired.value = inst.v0, inst.a0, inst.v_desired
         self.cth.value = np.cos(last.theta[:-1]) * dt
         self.sth.value = np.sin(last.theta[:-1]) * dt
-        self.v_curv.value = np.abs(last.theta_d[1 + d :]) / self.model.limits.curvature_max_1pm
         if self.past is not None:
             self.past.value = self.model.applied_commands(last.v_c, inst.past_commands)[:d]
         r: SolveResult = self.solver.solve()

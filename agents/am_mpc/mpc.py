@@ -13,7 +13,10 @@ true model after that layer, with the true collision violation in place of the s
 change is relative (:func:`agents.am_mpc.joint.converged`), compared with the same layer's
 cost one iteration earlier (the initial guess's cost for the first iteration). The final plan
 is the last velocity-layer iterate: the velocity layer uses the exact model, so its positions
-satisfy the (conservative) CCP rows exactly where the slack is zero.
+satisfy the (conservative) CCP rows exactly where the slack is zero. [ours] After each velocity
+layer the yaw-rate profile is projected onto the curvature bound of the new speeds
+(:meth:`MotionModel.repaired`, a no-op when it holds); without it a speed drop can leave the
+next angular layer's trust-region centre outside its feasible set.
 
 :class:`RecedingHorizonMPC` — warm starts and fallbacks (the paper: "initialized with the
 output of a high-level planner; subsequent iterations warm-start from the previous solution"):
@@ -69,7 +72,9 @@ class AlternatingMinimization:
             if not rv.ok:
                 info.ok, info.status = False, f"velocity: {rv.status}"
                 break
-            plan = m.rollout(local, rv.v_c, plan.theta_dd)
+            # Project the yaw rate onto |theta_d| <= kappa v of the *new* speeds (a no-op when
+            # they already hold): the next angular layer's trust region is centred on this plan.
+            plan = m.repaired(local, m.rollout(local, rv.v_c, plan.theta_dd))
             j_v = total_cost(m, local, plan)
             info.iterations += 1
             info.costs += [j_theta, j_v]

@@ -1,0 +1,178 @@
+"""AM vs joint on the same recorded MPC problem instances (the paper's computation-time claim).
+
+1. Record: run ``am-mpc`` closed loop (velocity mode, first-order actuator tau = 0.5 s) on
+   several scenarios and keep every ``--stride``-th decision step's problem: the instance
+   (measured state, task, obstacle predictions) and the warm-start guess (the previous plan
+   shifted), i.e. exactly what the MPC solved at that step.
+2. Solve every recorded problem with AM (Algorithm 1) and with the joint SCP, both from the same
+   guess, with the same model, objective, constraints, tolerance and solver path (persistent
+   Clarabel); ``--init cold`` also solves from the lane-following initial guess instead.
+3. Report median / p95 solve time per MPC step, iterations, QP solves, final cost J (true
+   model) and the per-instance cost ratio AM / joint.
+
+    python benchmarks/am_vs_joint.py                # ~2-4 min on 2 cores
+    python benchmarks/am_vs_joint.py --stride 1 --out /tmp/am_vs_joint.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pickle
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+import av_mpc_env  # noqa: F401  (registers the scenarios)
+from agents import make_agent
+from agents.am_mpc.config import load_am_config
+from agents.am_mpc.joint import JointSCP
+from agents.am_mpc.model import MotionModel
+from agents.am_mpc.mpc import AlternatingMinimization
+
+SCENARIOS = ("lane-change", "leader-braking", "overtaking", "cut-in", "rear-approach")
+ENV_CONFIG = {
+    "observation": {"type": "scene"},
+    "action": {"mode": "velocity"},
+    "ego": {"actuator": {"model": "first_order", "tau_s": 0.5}},
+}
+AGENT_CONFIG = {"actuator": {"model": "first_order", "tau_s": 0.5}}
+
+
+def record(scenarios: tuple[str, ...], stride: int, seeds: tuple[int, ...]) -> list[dict]:
+    """Closed-loop am-mpc runs; every ``stride``-th (instance, guess) with its scenario."""
+    problems = []
+    agent = make_agent("am-mpc", AGENT_CONFIG)
+    for scenario in scenarios:
+        for seed in seeds:
+            env_id = f"av_mpc_env/{scenario}{'-randomized' if seed else ''}-v0"
+            env = gym.make(env_id, config=ENV_CONFIG)
+            obs, info = env.reset(seed=seed)
+            agent.reset(env.observation_space, env.action_space, info)
+            done, k = False, 0
+            while not done:
+                action = agent.act(obs)
+                inst = agent.last_instance
+                if k % stride == 0 and inst is not None and agent.mpc.last_guess is not None:
+                    problems.append({"scenario": scenario, "seed": seed, "step": k, "instance": inst,
+                                     "guess": agent.mpc.last_guess})
+                obs, _r, terminated, truncated, info = env.step(action)
+                done = terminated or truncated
+                k += 1
+            env.close()
+    return problems
+
+
+def solve_all(problems: list[dict], init: str) -> list[dict]:
+    """Solve each problem with AM and joint (interleaved, so machine noise hits both)."""
+    model = MotionModel(load_am_config(AGENT_CONFIG))
+    am, joint = AlternatingMinimization(model), JointSCP(model)
+    warm = problems[0]
+    for solver in (am, joint):  # first solves include the Clarabel set-up: not timed
+        solver.solve(warm["instance"], warm["guess"])
+    rows = []
+    for p in problems:
+        inst = p["instance"]
+        guess = p["guess"] if init == "warm" else model.lane_following_plan(inst)
+        row = {"scenario": p["scenario"], "seed": p["seed"], "step": p["step"]}
+        for name, solver in (("am", am), ("joint", joint)):
+            t0 = time.perf_counter()
+            _plan, info = solver.solve(inst, guess)
+            row[f"{name}_ms"] = (time.perf_counter() - t0) * 1e3
+            row[f"{name}_ok"] = info.ok
+            row[f"{name}_iterations"] = info.iterations
+            row[f"{name}_qp_solves"] = info.qp_solves
+            row[f"{name}_cost"] = info.cost
+        rows.append(row)
+    return rows
+
+
+def summarize(rows: list[dict]) -> dict:
+    ok = [r for r in rows if r["am_ok"] and r["joint_ok"]]
+    out = {"instances": len(rows), "both_solved": len(ok)}
+    for name in ("am", "joint"):
+        ms = np.array([r[f"{name}_ms"] for r in ok])
+        out[name] = {
+            "solve_ms_median": float(np.median(ms)),
+            "solve_ms_p95": float(np.percentile(ms, 95)),
+            "solve_ms_mean": float(ms.mean()),
+            "iterations_mean": float(np.mean([r[f"{name}_iterations"] for r in ok])),
+            "qp_solves_mean": float(np.mean([r[f"{name}_qp_solves"] for r in ok])),
+            "cost_median": float(np.median([r[f"{name}_cost"] for r in ok])),
+            "failures": int(sum(not r[f"{name}_ok"] for r in rows)),
+        }
+    am_c = np.array([r["am_cost"] for r in ok])
+    jt_c = np.array([r["joint_cost"] for r in ok])
+    # relative cost gap with an absolute floor (J near 0 in steady cruise)
+    gap = (am_c - jt_c) / np.maximum(np.abs(jt_c), 1.0)
+    out["cost_gap_am_vs_joint"] = {
+        "median_pct": float(np.median(gap) * 100),
+        "p95_pct": float(np.percentile(gap, 95) * 100),
+        "mean_pct": float(np.mean(gap) * 100),
+        "total_cost_ratio": float(am_c.sum() / jt_c.sum()),
+        "share_within_1pct_or_better": float(np.mean(gap <= 0.01)),
+        "share_am_better": float(np.mean(gap < -1e-6)),
+    }
+    out["speedup_median"] = out["joint"]["solve_ms_median"] / out["am"]["solve_ms_median"]
+    out["speedup_p95"] = out["joint"]["solve_ms_p95"] / out["am"]["solve_ms_p95"]
+    out["speedup_per_instance_median"] = float(np.median([r["joint_ms"] / r["am_ms"] for r in ok]))
+    by = {}
+    for s in sorted({r["scenario"] for r in ok}):
+        sub = [r for r in ok if r["scenario"] == s]
+        g = np.array([(r["am_cost"] - r["joint_cost"]) / max(abs(r["joint_cost"]), 1.0) for r in sub])
+        by[s] = {
+            "n": len(sub),
+            "am_ms_median": float(np.median([r["am_ms"] for r in sub])),
+            "joint_ms_median": float(np.median([r["joint_ms"] for r in sub])),
+            "cost_gap_median_pct": float(np.median(g) * 100),
+            "share_within_1pct_or_better": float(np.mean(g <= 0.01)),
+        }
+    out["by_scenario"] = by
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--stride", type=int, default=3, help="record every k-th decision step")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0], help="0 = nominal, >0 = randomized draw")
+    parser.add_argument("--init", choices=("warm", "cold", "both"), default="both")
+    parser.add_argument("--problems", type=Path, default=None, help="reuse a recorded pickle")
+    parser.add_argument("--save-problems", type=Path, default=None)
+    parser.add_argument("--out", type=Path, default=Path("/tmp/am_vs_joint.json"))
+    args = parser.parse_args()
+    if args.problems is not None:
+        problems = pickle.loads(args.problems.read_bytes())
+    else:
+        t0 = time.perf_counter()
+        problems = record(SCENARIOS, args.stride, tuple(args.seeds))
+        print(f"recorded {len(problems)} problem instances in {time.perf_counter() - t0:.0f} s")
+    if args.save_problems is not None:
+        args.save_problems.write_bytes(pickle.dumps(problems))
+    report = {"problems": len(problems), "stride": args.stride, "seeds": args.seeds}
+    for init in (("warm", "cold") if args.init == "both" else (args.init,)):
+        rows = solve_all(problems, init)
+        report[init] = summarize(rows)
+        s = report[init]
+        print(f"\n== init: {init} ({s['both_solved']}/{s['instances']} solved by both)")
+        print(f"{'':8s}{'median ms':>10s}{'p95 ms':>9s}{'iters':>7s}{'QPs':>6s}{'fail':>6s}")
+        for name in ("am", "joint"):
+            r = s[name]
+            print(f"{name:8s}{r['solve_ms_median']:10.1f}{r['solve_ms_p95']:9.1f}{r['iterations_mean']:7.2f}"
+                  f"{r['qp_solves_mean']:6.2f}{r['failures']:6d}")
+        g = s["cost_gap_am_vs_joint"]
+        print(f"speed-up joint/AM: median {s['speedup_median']:.2f}x, p95 {s['speedup_p95']:.2f}x, "
+              f"per-instance median {s['speedup_per_instance_median']:.2f}x")
+        print(f"cost gap AM vs joint: median {g['median_pct']:+.2f} %, p95 {g['p95_pct']:+.2f} %, "
+              f"within 1 % or better: {100 * g['share_within_1pct_or_better']:.0f} %, "
+              f"AM better: {100 * g['share_am_better']:.0f} %, total-cost ratio {g['total_cost_ratio']:.4f}")
+        for sc, b in s["by_scenario"].items():
+            print(f"  {sc:15s} n={b['n']:3d}  AM {b['am_ms_median']:5.1f} ms  joint {b['joint_ms_median']:5.1f} ms  "
+                  f"gap {b['cost_gap_median_pct']:+.2f} %  within 1 %: {100 * b['share_within_1pct_or_better']:.0f} %")
+    args.out.write_text(json.dumps(report, indent=2))
+    print(f"\nwrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
