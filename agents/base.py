@@ -23,6 +23,8 @@ import gymnasium as gym
 import numpy as np
 import yaml
 
+from av_mpc_env.config import deep_merge
+
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs" / "agents"
 
 
@@ -83,9 +85,7 @@ def make_agent(name: str, config: dict[str, Any] | None = None) -> Agent:
 
         return load_rl_agent(name[3:], config or {})
     entry = _entry(name)
-    merged = load_agent_config(name)
-    for key, value in (config or {}).items():
-        merged[key] = value
+    merged = deep_merge(load_agent_config(name), config or {})
     module_name, attr = entry.factory.split(":")
     factory: Callable[..., Agent] = getattr(importlib.import_module(module_name), attr)
     agent = factory(merged)

@@ -19,7 +19,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import agents  # noqa: E402
 import av_mpc_env  # noqa: E402
 
-MOMENT_S = {"cut-in": 12.6, "stop-line": 13.0, "leader-braking": 6.0, "lane-change": 4.0,
+MOMENT_S = {"cut-in": 11.8, "stop-line": 13.0, "leader-braking": 6.0, "lane-change": 4.0,
             "rear-approach": 2.5, "overtaking": 9.0}
 OUT = Path(__file__).resolve().parent / "images"
 

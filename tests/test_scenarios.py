@@ -99,7 +99,7 @@ def test_cut_in_needs_more_than_comfort_and_less_than_hard_braking() -> None:
         ego, cut_in = base.vehicle, base.cfg.vehicles[0]
         room = (cut_in.stop_at_x_m - 5.0 - 5.0) - (ego.position[0] + ego.LENGTH / 2)
         needed = ego.speed**2 / (2 * room)
-        assert 0.981 * 1.3 < needed < 1.96 * 0.85, (seed, randomized, needed)
+        assert 0.981 * 1.2 < needed < 1.96 * 0.8, (seed, randomized, needed)
         assert base.time_s > 10.0  # the ego is already on its CC deceleration
 
 

@@ -1,7 +1,7 @@
 # cut-in: the speed-shaping paper's experiment (Mizushima et al., IFAC 2019, Sec. 4, Fig. 8-10).
 # Ego at 40 km/h toward a red light; its CC target decelerates at -0.981 m/s^2 to stop at the
 # line. A vehicle in lane 1, braking at -1.47 m/s^2 to stop 2 m before the line, cuts into the
-# ego lane at t = 11.8 s. Stopping 5 m behind it then needs about -1.4 m/s^2 (constant
+# ego lane at t = 11.0 s. Stopping 5 m behind it then needs about -1.3 m/s^2 (constant
 # deceleration from the moment it overlaps the ego lane): more than the comfort -0.981, less
 # than the hard limit -1.96. tests/test_scenarios.py checks that window for the default and
 # for the randomized ranges.
@@ -24,7 +24,7 @@ vehicles:
     speed_mps: 11.11
     stop_at_x_m: 178.0        # front bumper 2 m before the line
     stop_decel_mps2: -1.47
-    lane_changes: [{t_s: 11.8, to_lane: 0}]
+    lane_changes: [{t_s: 11.0, to_lane: 0}]
 action: {mode: acceleration, lateral: true, accel_range_mps2: [-6.0, 4.0],
          speed_range_mps: [0.0, 30.0], max_steering_rad: 0.785}
 observation: {type: kinematics, vehicles_count: 8, perception_range_m: 150.0}
@@ -35,6 +35,6 @@ metrics:
 task: {target_lane: null, return_lane: null, desired_speed_mps: null}
 randomization:
   - {key: vehicles.0.x_m, low: 15.0, high: 19.0}
-  - {key: vehicles.0.lane_changes.0.t_s, low: 11.4, high: 12.2}
+  - {key: vehicles.0.lane_changes.0.t_s, low: 10.6, high: 11.6}
   - {key: vehicles.0.stop_decel_mps2, low: -1.6, high: -1.35}
   - {key: vehicles.0.stop_at_x_m, low: 176.5, high: 179.0}
