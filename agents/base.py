@@ -81,9 +81,17 @@ def make_agent(name: str, config: dict[str, Any] | None = None) -> Agent:
     ``"rl:PATH"`` loads a saved stable-baselines3 model (see :mod:`agents.baselines.rl`).
     """
     if name.startswith("rl:"):
-        from agents.baselines.rl import load_rl_agent  # noqa: PLC0415 (torch is optional)
-
-        return load_rl_agent(name[3:], config or {})
+        path = Path(name[3:])
+        if not path.is_file():
+            raise FileNotFoundError(
+                f"RL model file not found: {path}; train one with "
+                "`av-mpc train --algo ppo --scenario <scenario>` (it prints the path)"
+            )
+        try:
+            from agents.baselines.rl import load_rl_agent  # noqa: PLC0415 (torch is optional)
+        except ImportError as exc:
+            raise RuntimeError(f'rl:{path} needs the rl extra: pip install -e ".[rl]" ({exc})') from exc
+        return load_rl_agent(str(path), config or {})
     entry = _entry(name)
     merged = deep_merge(load_agent_config(name), config or {})
     module_name, attr = entry.factory.split(":")
