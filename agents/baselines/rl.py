@@ -1,0 +1,515 @@
+"""Reinforcement-learning baselines: stable-baselines3 PPO and SAC (``MlpPolicy``).
+
+Train, then evaluate like any other agent::
+
+    from agents.baselines.rl import train
+    zip_path = train("ppo", "cut-in", steps=200_000, seed=0, out_dir=Path("models"))
+    agent = make_agent(f"rl:{zip_path}")     # a saved model file
+    agent = make_agent("ppo")                # models/ppo-<info["scenario"]>-seed0.zip at reset
+
+Training env
+    ``gym.make(av_mpc_env.env_id(scenario, randomized), config={"observation": {"type":
+    "kinematics"}})``: the normalized flat ``Box(-1, 1, (7 + 6 * vehicles_count,))`` float32
+    observation (ego block, then the nearest vehicles, see :mod:`av_mpc_env.observations`) and
+    the common action ``Box(-1, 1, (2,))`` = [longitudinal, steering]. Optional overrides of
+    the env config (e.g. reward weights) come from the agent config's ``env`` mapping; they
+    are stored in the sidecar. The randomized variant (default) draws the scenario's ranges at
+    every reset from the env's seeded RNG.
+
+Reward used for training
+    The env's own reward (:class:`av_mpc_env.env_config.RewardConfig`, computed in
+    ``ScenarioEnv._reward``), per decision step (10 Hz by default), with default weights::
+
+        r =  0.1  * min(v / v_desired, 1)          progress: speed relative to the task's speed
+           - 10   * crashed                         safety: collision (the episode then ends)
+           - 0.05 * dist(a, [-0.981, 0.981])        comfort: realised accel outside the band [m/s^2]
+           - 0.01 * dist(j, [-1.25, 0.909])         jerk outside its comfort band [m/s^3]
+           - 1.0  * stop_line_overrun_m             past a red stop line [m], every step
+           - 5    * off_road                        left the road (the episode then ends)
+           - 0.05 * |lane - task.target_lane|       lane: away from the task's lane [lanes]
+
+    ``dist(x, [lo, hi])`` is the distance of ``x`` to the band (0 inside), ``a`` and ``j`` the
+    realised acceleration and jerk at the last simulation step of the decision. Episodes end
+    on collision or off-road (terminated) or at ``duration_s`` (truncated, bootstrapped by
+    SB3 via ``TimeLimit.truncated``).
+
+Files
+    ``out_dir/<algo>-<scenario>-seed<seed>.zip`` (SB3's format) and a JSON sidecar with the
+    same stem (algo, scenario, randomized, steps, seed, hyperparameters, env overrides,
+    reward weights, observation type and shape, action shape, av-mpc / SB3 / torch versions,
+    wall time and steps/s of training, final episode-return statistics).
+
+Determinism
+    ``seed`` seeds SB3 (Python, numpy, torch and the env's reset seeds); training is run
+    with ``torch_threads`` (default 1) CPU threads, so the same seed gives the same policy.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import av_mpc_env
+from av_mpc_env.config import ConfigError, deep_merge, from_dict, load_yaml, spec, to_dict
+
+ALGOS: tuple[str, ...] = ("ppo", "sac")
+OBSERVATION_TYPE = "kinematics"
+CONFIG_DIR = Path(__file__).resolve().parents[2] / "configs" / "agents"
+PROJECT_ROOT = Path(__file__).resolve().parents[2]
+_INSTALL_HINT = 'stable-baselines3 is not installed; install the RL extra with: pip install -e ".[rl]"'
+
+
+# ---------------------------------------------------------------------------- configs
+def _check_net_arch(net_arch: tuple[int, ...], where: str) -> None:
+    if not net_arch or any(n < 1 for n in net_arch):
+        raise ConfigError(f"{where}.net_arch: need one or more positive layer sizes, got {list(net_arch)}")
+
+
+@dataclass(frozen=True)
+class PPOTrainConfig:
+    """PPO hyperparameters (stable-baselines3 names) and the default training budget."""
+
+    total_timesteps: int = spec(200_000, lo=1, doc="default budget [env steps] when steps is None")
+    n_envs: int = spec(4, lo=1, hi=64, doc="parallel envs (DummyVecEnv, sequential)")
+    learning_rate: float = spec(3e-4, lo=0.0, lo_open=True, hi=1.0)
+    n_steps: int = spec(512, lo=2, doc="rollout length per env; rollout = n_steps * n_envs")
+    batch_size: int = spec(64, lo=2)
+    n_epochs: int = spec(10, lo=1, hi=100)
+    gamma: float = spec(0.99, lo=0.0, hi=1.0)
+    gae_lambda: float = spec(0.95, lo=0.0, hi=1.0)
+    clip_range: float = spec(0.2, lo=0.0, lo_open=True, hi=1.0)
+    ent_coef: float = spec(0.0, lo=0.0, hi=1.0)
+    vf_coef: float = spec(0.5, lo=0.0, hi=10.0)
+    max_grad_norm: float = spec(0.5, lo=0.0, lo_open=True)
+    log_std_init: float = spec(0.0, lo=-5.0, hi=2.0, doc="initial log std of the Gaussian policy")
+    net_arch: tuple[int, ...] = spec((64, 64), doc="hidden layers of the policy and value nets")
+    torch_threads: int = spec(1, lo=1, hi=64)
+
+    def validate(self, where: str) -> None:
+        _check_net_arch(self.net_arch, where)
+
+    def sb3_kwargs(self) -> dict[str, Any]:
+        """Keyword arguments of ``stable_baselines3.PPO``."""
+        return {
+            "learning_rate": self.learning_rate, "n_steps": self.n_steps, "batch_size": self.batch_size,
+            "n_epochs": self.n_epochs, "gamma": self.gamma, "gae_lambda": self.gae_lambda,
+            "clip_range": self.clip_range, "ent_coef": self.ent_coef, "vf_coef": self.vf_coef,
+            "max_grad_norm": self.max_grad_norm,
+            "policy_kwargs": {"net_arch": list(self.net_arch), "log_std_init": self.log_std_init},
+        }
+
+
+@dataclass(frozen=True)
+class SACTrainConfig:
+    """SAC hyperparameters (stable-baselines3 names) and the default training budget."""
+
+    total_timesteps: int = spec(200_000, lo=1, doc="default budget [env steps] when steps is None")
+    n_envs: int = spec(1, lo=1, hi=64)
+    learning_rate: float = spec(3e-4, lo=0.0, lo_open=True, hi=1.0)
+    buffer_size: int = spec(200_000, lo=1)
+    learning_starts: int = spec(1000, lo=0)
+    batch_size: int = spec(256, lo=1)
+    tau: float = spec(0.005, lo=0.0, lo_open=True, hi=1.0)
+    gamma: float = spec(0.99, lo=0.0, hi=1.0)
+    train_freq: int = spec(1, lo=1, doc="[env steps] between updates")
+    gradient_steps: int = spec(1, lo=1)
+    ent_coef: Any = spec("auto", doc="'auto', 'auto_<initial value>' or a fixed number >= 0")
+    net_arch: tuple[int, ...] = spec((256, 256), doc="hidden layers of the actor and critics")
+    torch_threads: int = spec(1, lo=1, hi=64)
+
+    def validate(self, where: str) -> None:
+        _check_net_arch(self.net_arch, where)
+        e = self.ent_coef
+        ok = (isinstance(e, (int, float)) and not isinstance(e, bool) and e >= 0) or e == "auto"
+        if isinstance(e, str) and e.startswith("auto_"):
+            try:
+                ok = float(e[5:]) > 0
+            except ValueError:
+                ok = False
+        if not ok:
+            raise ConfigError(f"{where}.ent_coef: {e!r} is not allowed; use 'auto', 'auto_0.1' or a number >= 0")
+
+    def sb3_kwargs(self) -> dict[str, Any]:
+        """Keyword arguments of ``stable_baselines3.SAC``."""
+        return {
+            "learning_rate": self.learning_rate, "buffer_size": self.buffer_size,
+            "learning_starts": self.learning_starts, "batch_size": self.batch_size, "tau": self.tau,
+            "gamma": self.gamma, "train_freq": self.train_freq, "gradient_steps": self.gradient_steps,
+            "ent_coef": self.ent_coef, "policy_kwargs": {"net_arch": list(self.net_arch)},
+        }
+
+
+@dataclass(frozen=True)
+class PPOAgentConfig:
+    """``configs/agents/ppo.yaml``: where the evaluation finds models, and how to train one."""
+
+    model_dir: str = spec("models", doc="relative: to the working directory, else the project root")
+    seed: int = spec(0, lo=0, doc="training seed of the model to load")
+    device: str = spec("cpu", choices=("cpu", "auto", "cuda"))
+    env: Any = spec(None, doc="training env config overrides (mapping), e.g. reward weights")
+    train: PPOTrainConfig = field(default_factory=PPOTrainConfig)
+
+    def validate(self, where: str) -> None:
+        _check_env_overrides(self.env, where)
+
+
+@dataclass(frozen=True)
+class SACAgentConfig:
+    """``configs/agents/sac.yaml``: where the evaluation finds models, and how to train one."""
+
+    model_dir: str = spec("models", doc="relative: to the working directory, else the project root")
+    seed: int = spec(0, lo=0, doc="training seed of the model to load")
+    device: str = spec("cpu", choices=("cpu", "auto", "cuda"))
+    env: Any = spec(None, doc="training env config overrides (mapping), e.g. reward weights")
+    train: SACTrainConfig = field(default_factory=SACTrainConfig)
+
+    def validate(self, where: str) -> None:
+        _check_env_overrides(self.env, where)
+
+
+@dataclass(frozen=True)
+class LoadConfig:
+    """Config of ``make_agent("rl:PATH", config)``."""
+
+    device: str = spec("cpu", choices=("cpu", "auto", "cuda"))
+
+
+_AGENT_CONFIGS: dict[str, type] = {"ppo": PPOAgentConfig, "sac": SACAgentConfig}
+
+
+def _check_env_overrides(env: Any, where: str) -> None:
+    if env is not None and not isinstance(env, dict):
+        raise ConfigError(f"{where}.env: expected a mapping of env config overrides, got {env!r}")
+
+
+def _check_algo(algo: str) -> str:
+    key = algo.lower() if isinstance(algo, str) else algo
+    if key not in ALGOS:
+        raise ValueError(f"unknown RL algorithm {algo!r}; allowed: {', '.join(ALGOS)}")
+    return key
+
+
+def load_config(algo: str, overrides: dict[str, Any] | None = None) -> PPOAgentConfig | SACAgentConfig:
+    """The validated config of ``algo``: ``configs/agents/<algo>.yaml`` merged with ``overrides``."""
+    algo = _check_algo(algo)
+    path = CONFIG_DIR / f"{algo}.yaml"
+    data = deep_merge(load_yaml(path), overrides or {})
+    return from_dict(_AGENT_CONFIGS[algo], data, where=path.name)
+
+
+# ---------------------------------------------------------------------------- SB3 access
+def _sb3() -> Any:
+    """The stable_baselines3 module, or an ImportError telling how to install it."""
+    try:
+        import stable_baselines3  # noqa: PLC0415 (optional dependency)
+    except ImportError as exc:
+        raise ImportError(_INSTALL_HINT) from exc
+    return stable_baselines3
+
+
+def _algo_class(algo: str) -> Any:
+    sb3 = _sb3()
+    return {"ppo": sb3.PPO, "sac": sb3.SAC}[_check_algo(algo)]
+
+
+def model_filename(algo: str, scenario: str, seed: int) -> str:
+    """``<algo>-<scenario>-seed<seed>.zip``."""
+    return f"{_check_algo(algo)}-{scenario}-seed{seed}.zip"
+
+
+def sidecar_path(model_path: Path) -> Path:
+    """The JSON metadata file next to a model zip (same stem)."""
+    return Path(model_path).with_suffix(".json")
+
+
+def train_command(algo: str, scenario: str, seed: int = 0) -> str:
+    """The CLI command that trains the model :func:`make_ppo` / :func:`make_sac` look for."""
+    return f"av-mpc train --algo {algo} --scenario {scenario} --seed {seed}"
+
+
+# ---------------------------------------------------------------------------- training
+def make_training_env(scenario: str, randomized: bool = True, env_overrides: dict[str, Any] | None = None) -> gym.Env:
+    """The env RL agents train on: the scenario with the ``kinematics`` observation."""
+    config = deep_merge(env_overrides or {}, {"observation": {"type": OBSERVATION_TYPE}})
+    return gym.make(av_mpc_env.env_id(scenario, randomized), config=config)
+
+
+def train(
+    algo: str,
+    scenario: str,
+    steps: int | None,
+    seed: int,
+    out_dir: Path,
+    config: dict[str, Any] | None = None,
+    randomized: bool = True,
+    progress: bool = False,
+) -> Path:
+    """Train a PPO or SAC ``MlpPolicy`` on ``scenario`` and save it; returns the zip path.
+
+    :param algo: ``"ppo"`` or ``"sac"``.
+    :param steps: training budget [env steps]; None: the config's ``train.total_timesteps``.
+    :param seed: seeds SB3 and the env resets; the same seed gives the same policy.
+    :param out_dir: where ``<algo>-<scenario>-seed<seed>.zip`` and its ``.json`` sidecar go.
+    :param config: overrides of ``configs/agents/<algo>.yaml`` (e.g. ``{"train": {...}}``).
+    :param randomized: train on the randomized variant of the scenario.
+    :param progress: show SB3's progress bar (needs ``tqdm`` and ``rich``).
+    """
+    algo = _check_algo(algo)
+    cls = _algo_class(algo)
+    cfg = load_config(algo, config)
+    tc = cfg.train
+    budget = tc.total_timesteps if steps is None else int(steps)
+    if budget < 1:
+        raise ValueError(f"steps must be >= 1, got {steps}")
+    av_mpc_env.env_id(scenario)  # unknown scenario -> ConfigError listing the available ones
+    import torch  # noqa: PLC0415 (optional dependency, present with SB3)
+
+    torch.set_num_threads(tc.torch_threads)
+    vec_env = _make_vec_env(scenario, randomized, cfg.env, tc.n_envs)
+    try:
+        model = cls("MlpPolicy", vec_env, seed=seed, device=cfg.device, verbose=0, **tc.sb3_kwargs())
+        t0 = time.perf_counter()
+        model.learn(total_timesteps=budget, progress_bar=progress)
+        wall_s = time.perf_counter() - t0
+        out_dir = Path(out_dir)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        zip_path = out_dir / model_filename(algo, scenario, seed)
+        model.save(zip_path)
+        meta = _sidecar(algo, scenario, randomized, budget, seed, cfg, vec_env, model, wall_s)
+    finally:
+        vec_env.close()
+    sidecar_path(zip_path).write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+    return zip_path
+
+
+def _make_vec_env(scenario: str, randomized: bool, env_overrides: dict[str, Any] | None, n_envs: int) -> Any:
+    from stable_baselines3.common.monitor import Monitor  # noqa: PLC0415
+    from stable_baselines3.common.vec_env import DummyVecEnv  # noqa: PLC0415
+
+    def factory() -> gym.Env:
+        return Monitor(make_training_env(scenario, randomized, env_overrides))
+
+    return DummyVecEnv([factory] * n_envs)
+
+
+def _sidecar(
+    algo: str, scenario: str, randomized: bool, steps: int, seed: int,
+    cfg: PPOAgentConfig | SACAgentConfig, vec_env: Any, model: Any, wall_s: float,
+) -> dict[str, Any]:
+    base = vec_env.envs[0].unwrapped
+    returns = [float(ep["r"]) for ep in model.ep_info_buffer]
+    lengths = [int(ep["l"]) for ep in model.ep_info_buffer]
+    return {
+        "algo": algo,
+        "scenario": scenario,
+        "randomized": randomized,
+        "env_id": av_mpc_env.env_id(scenario, randomized),
+        "steps": steps,
+        "seed": seed,
+        "hyperparameters": to_dict(cfg.train),
+        "env_overrides": cfg.env or {},
+        "reward_weights": to_dict(base.base_cfg.reward),
+        "observation_type": OBSERVATION_TYPE,
+        "observation_shape": list(vec_env.observation_space.shape),
+        "action_shape": list(vec_env.action_space.shape),
+        "versions": {"av-mpc": _version("av-mpc"), "stable-baselines3": _version("stable-baselines3"),
+                     "torch": _version("torch")},
+        "train_wall_s": round(wall_s, 3),
+        "train_steps_per_s": round(model.num_timesteps / max(wall_s, 1e-9), 1),
+        "final_episodes": {"count": len(returns),
+                           "return_mean": float(np.mean(returns)) if returns else None,
+                           "length_mean": float(np.mean(lengths)) if lengths else None},
+    }
+
+
+def _version(package: str) -> str:
+    try:
+        return metadata.version(package)
+    except metadata.PackageNotFoundError:
+        return "unknown"
+
+
+# ---------------------------------------------------------------------------- the agent
+class RLAgent:
+    """A trained SB3 policy behind the Agent protocol; reads the ``kinematics`` observation.
+
+    ``act(obs)``: ``model.predict(obs, deterministic=True)``, float32, clipped to the action
+    space. ``stats()``: policy inference time per step [ms]; no solver, so 0 failures.
+    """
+
+    observation = OBSERVATION_TYPE
+
+    def __init__(self, model: Any, path: Path, algo: str, meta: dict[str, Any] | None = None,
+                 name: str | None = None) -> None:
+        self.model = model
+        self.path = Path(path)
+        self.algo = algo
+        self.meta = meta or {}
+        self.name = name or f"rl:{path}"
+        self._low = self._high = None
+        self._shape: tuple[int, ...] = tuple(model.action_space.shape)
+        self._times: list[float] = []
+
+    def reset(self, observation_space: gym.Space, action_space: gym.Space, info: dict[str, Any]) -> None:
+        """Check that the env's spaces are the ones the model was trained on."""
+        _check_space("observation", self.model.observation_space, observation_space, self.path)
+        _check_space("action", self.model.action_space, action_space, self.path)
+        self._low = np.asarray(action_space.low, dtype=np.float32)
+        self._high = np.asarray(action_space.high, dtype=np.float32)
+        self._shape = tuple(action_space.shape)
+        self._times = []
+
+    def act(self, obs: Any) -> np.ndarray:
+        """Deterministic action for one ``kinematics`` observation (shape ``(7 + 6 V,)``)."""
+        if self._low is None:
+            raise RuntimeError(f"{self.name}: call reset(observation_space, action_space, info) before act()")
+        t0 = time.perf_counter()
+        action, _ = self.model.predict(np.asarray(obs, dtype=np.float32), deterministic=True)
+        action = np.clip(np.asarray(action, dtype=np.float32).reshape(self._shape), self._low, self._high)
+        self._times.append(time.perf_counter() - t0)
+        return action
+
+    def stats(self) -> dict[str, float]:
+        return _time_stats(self._times)
+
+
+def _time_stats(times_s: list[float]) -> dict[str, float]:
+    """Per-step compute time [ms] (mean, p95, max) and the (always zero) solver counters."""
+    ms = np.array(times_s) * 1e3 if times_s else np.zeros(1)
+    return {"step_time_ms_mean": float(ms.mean()), "step_time_ms_p95": float(np.percentile(ms, 95)),
+            "step_time_ms_max": float(ms.max()), "solver_failures": 0.0, "fallbacks": 0.0}
+
+
+def _check_space(kind: str, trained: gym.Space, given: gym.Space, path: Path) -> None:
+    same = (
+        isinstance(given, gym.spaces.Box)
+        and isinstance(trained, gym.spaces.Box)
+        and trained.shape == given.shape
+        and np.allclose(trained.low, given.low)
+        and np.allclose(trained.high, given.high)
+    )
+    if not same:
+        hint = (" (RL agents need the 'kinematics' observation with the same vehicles_count as in training)"
+                if kind == "observation" else " (the same action mode and lateral setting as in training)")
+        raise ValueError(f"RL model {path} was trained on {kind} space {trained} but the env gives {given}{hint}")
+
+
+def load_rl_agent(path: str | Path, config: dict[str, Any] | None = None) -> RLAgent:
+    """Load a saved PPO/SAC model (``make_agent("rl:PATH")``).
+
+    The algorithm comes from the JSON sidecar, else PPO then SAC are tried.
+    :raises FileNotFoundError: the file does not exist (the message says how to train one).
+    """
+    cfg = from_dict(LoadConfig, config or {}, where="rl agent config")
+    zip_path = _resolve_model_file(Path(path))
+    meta = _read_sidecar(zip_path)
+    model, algo = _load_model(zip_path, meta.get("algo"), cfg.device)
+    return RLAgent(model, zip_path, algo, meta, name=f"rl:{path}")
+
+
+def _resolve_model_file(path: Path) -> Path:
+    candidates = [path] if path.suffix == ".zip" else [path, path.with_name(path.name + ".zip")]
+    for c in candidates:
+        if c.is_file():
+            return c
+    raise FileNotFoundError(
+        f"RL model file not found: {path}; train one with e.g. "
+        f"`av-mpc train --algo ppo --scenario S --out {path.parent}` (or agents.baselines.rl.train)"
+    )
+
+
+def _read_sidecar(zip_path: Path) -> dict[str, Any]:
+    side = sidecar_path(zip_path)
+    if not side.is_file():
+        return {}
+    try:
+        data = json.loads(side.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{side}: invalid JSON sidecar of {zip_path.name}: {exc}") from exc
+    return data if isinstance(data, dict) else {}
+
+
+def _load_model(zip_path: Path, algo: str | None, device: str) -> tuple[Any, str]:
+    if algo is not None:
+        return _algo_class(algo).load(zip_path, device=device), _check_algo(algo)
+    errors = []
+    for name in ALGOS:
+        try:
+            return _algo_class(name).load(zip_path, device=device), name
+        except Exception as exc:  # noqa: BLE001 (wrong algorithm class: try the next one)
+            errors.append(f"{name}: {type(exc).__name__}: {exc}")
+    raise ValueError(f"{zip_path}: not a loadable PPO or SAC model ({'; '.join(errors)})")
+
+
+class ScenarioModelAgent:
+    """``ppo`` / ``sac``: at ``reset`` loads ``model_dir/<algo>-<info["scenario"]>-seed<seed>.zip``.
+
+    Models are cached per scenario, so an evaluation over many episodes loads each once.
+    """
+
+    observation = OBSERVATION_TYPE
+
+    def __init__(self, algo: str, config: PPOAgentConfig | SACAgentConfig) -> None:
+        self.algo = algo
+        self.config = config
+        self.name = algo
+        self._agents: dict[str, RLAgent] = {}
+        self._current: RLAgent | None = None
+
+    def model_path(self, scenario: str) -> Path:
+        """Where the model for ``scenario`` is expected (first existing of cwd / project root)."""
+        name = model_filename(self.algo, scenario, self.config.seed)
+        model_dir = Path(self.config.model_dir)
+        candidates = [model_dir / name] if model_dir.is_absolute() else [model_dir / name, PROJECT_ROOT / model_dir / name]
+        for c in candidates:
+            if c.is_file():
+                return c
+        tried = " or ".join(str(c) for c in candidates)
+        raise FileNotFoundError(
+            f"{self.algo}: no trained model for scenario {scenario!r} (looked for {tried}); "
+            f"train it with: {train_command(self.algo, scenario, self.config.seed)} --out {model_dir}"
+        )
+
+    def reset(self, observation_space: gym.Space, action_space: gym.Space, info: dict[str, Any]) -> None:
+        scenario = info.get("scenario")
+        if not scenario:
+            raise ValueError(f"{self.algo}: the reset info has no 'scenario'; cannot choose a model")
+        if scenario not in self._agents:
+            path = self.model_path(scenario)
+            meta = _read_sidecar(path)
+            model, _ = _load_model(path, self.algo, self.config.device)
+            self._agents[scenario] = RLAgent(model, path, self.algo, meta, name=self.name)
+        self._current = self._agents[scenario]
+        self._current.reset(observation_space, action_space, info)
+
+    def act(self, obs: Any) -> np.ndarray:
+        if self._current is None:
+            raise RuntimeError(f"{self.name}: call reset(observation_space, action_space, info) before act()")
+        return self._current.act(obs)
+
+    def stats(self) -> dict[str, float]:
+        return _time_stats([]) if self._current is None else self._current.stats()
+
+
+def make_ppo(config: dict[str, Any]) -> ScenarioModelAgent:
+    """Factory of the registered ``ppo`` agent (config: ``configs/agents/ppo.yaml``)."""
+    return ScenarioModelAgent("ppo", from_dict(PPOAgentConfig, config, where="ppo.yaml"))
+
+
+def make_sac(config: dict[str, Any]) -> ScenarioModelAgent:
+    """Factory of the registered ``sac`` agent (config: ``configs/agents/sac.yaml``)."""
+    return ScenarioModelAgent("sac", from_dict(SACAgentConfig, config, where="sac.yaml"))
+
+
+__all__ = [
+    "ALGOS", "LoadConfig", "PPOAgentConfig", "PPOTrainConfig", "RLAgent", "SACAgentConfig",
+    "SACTrainConfig", "ScenarioModelAgent", "load_config", "load_rl_agent", "make_ppo", "make_sac",
+    "make_training_env", "model_filename", "train", "train_command",
+]

@@ -1,0 +1,130 @@
+"""RL baselines (agents/baselines/rl.py): tiny training runs, loading, determinism, errors."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+import av_mpc_env  # noqa: E402
+from agents import make_agent  # noqa: E402
+from agents.baselines import rl  # noqa: E402
+from av_mpc_env.config import ConfigError  # noqa: E402
+
+#: A small PPO: 2 envs x 256 steps per rollout, 2 epochs -> about 2000 steps in a few seconds.
+TINY_PPO = {"train": {"n_envs": 2, "n_steps": 256, "batch_size": 128, "n_epochs": 2}}
+TINY_SAC = {"train": {"learning_starts": 100, "batch_size": 64, "net_arch": [32, 32]}}
+
+
+@pytest.fixture(scope="module")
+def ppo_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("ppo")
+    return rl.train("ppo", "cut-in", 2048, seed=3, out_dir=out, config=TINY_PPO)
+
+
+def _run_episode(agent, scenario: str = "cut-in", seed: int = 0) -> dict:
+    env = gym.make(av_mpc_env.env_id(scenario), config={"observation": {"type": agent.observation}})
+    obs, info = env.reset(seed=seed)
+    agent.reset(env.observation_space, env.action_space, info)
+    for _ in range(10_000):
+        action = agent.act(obs)
+        assert env.action_space.contains(action)
+        obs, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            env.close()
+            return info
+    raise AssertionError("episode did not end")
+
+
+def _probe_actions(agent: rl.RLAgent, n: int = 16) -> np.ndarray:
+    env = rl.make_training_env("cut-in", randomized=False)
+    agent.reset(env.observation_space, env.action_space, {"scenario": "cut-in"})
+    obs = np.random.default_rng(0).uniform(-1, 1, (n, *env.observation_space.shape)).astype(np.float32)
+    return np.stack([agent.act(o) for o in obs])
+
+
+def test_ppo_train_save_load_and_full_episode(ppo_model: Path) -> None:
+    assert ppo_model.name == "ppo-cut-in-seed3.zip" and ppo_model.is_file()
+    meta = json.loads(rl.sidecar_path(ppo_model).read_text())
+    assert meta["algo"] == "ppo" and meta["scenario"] == "cut-in" and meta["steps"] == 2048
+    assert meta["seed"] == 3 and meta["observation_type"] == "kinematics"
+    assert meta["reward_weights"]["collision"] > 0 and meta["hyperparameters"]["n_steps"] == 256
+    agent = make_agent(f"rl:{ppo_model}")
+    assert isinstance(agent, rl.RLAgent) and agent.algo == "ppo" and agent.observation == "kinematics"
+    info = _run_episode(agent)
+    metrics = info["episode_metrics"]
+    assert metrics and all(math.isfinite(float(v)) for v in metrics.values())
+    stats = agent.stats()
+    assert set(stats) >= {"step_time_ms_mean", "step_time_ms_p95", "step_time_ms_max", "solver_failures", "fallbacks"}
+    assert stats["solver_failures"] == 0 and stats["step_time_ms_max"] > 0
+
+
+def test_same_seed_same_policy(ppo_model: Path, tmp_path: Path) -> None:
+    again = rl.train("ppo", "cut-in", 2048, seed=3, out_dir=tmp_path, config=TINY_PPO)
+    a = _probe_actions(rl.load_rl_agent(ppo_model))
+    b = _probe_actions(rl.load_rl_agent(again))
+    np.testing.assert_array_equal(a, b)
+
+
+def test_sac_tiny_run_and_registered_agent(tmp_path: Path) -> None:
+    path = rl.train("sac", "cut-in", 300, seed=0, out_dir=tmp_path, config=TINY_SAC)
+    assert path.name == "sac-cut-in-seed0.zip"
+    loaded = make_agent(f"rl:{path.with_suffix('')}")  # SB3 style: the .zip may be left off
+    assert loaded.algo == "sac"
+    agent = make_agent("sac", {"model_dir": str(tmp_path), "seed": 0})
+    info = _run_episode(agent)
+    assert all(math.isfinite(float(v)) for v in info["episode_metrics"].values())
+    np.testing.assert_array_equal(_probe_actions(loaded), _probe_actions(agent._agents["cut-in"]))
+
+
+def test_missing_model_file_names_the_path(tmp_path: Path) -> None:
+    missing = tmp_path / "nope.zip"
+    with pytest.raises(FileNotFoundError, match="nope.zip") as exc:
+        make_agent(f"rl:{missing}")
+    assert "av-mpc train" in str(exc.value)
+    agent = make_agent("ppo", {"model_dir": str(tmp_path)})
+    env = rl.make_training_env("leader-braking", randomized=False)
+    _, info = env.reset(seed=0)
+    with pytest.raises(FileNotFoundError, match="ppo-leader-braking-seed0.zip") as exc:
+        agent.reset(env.observation_space, env.action_space, info)
+    assert "av-mpc train --algo ppo --scenario leader-braking" in str(exc.value)
+
+
+def test_bad_algo_and_bad_config(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="allowed: ppo, sac"):
+        rl.train("dqn", "cut-in", 10, seed=0, out_dir=tmp_path)
+    with pytest.raises(ConfigError, match="learning_rat"):
+        rl.train("ppo", "cut-in", 10, seed=0, out_dir=tmp_path, config={"train": {"learning_rat": 1e-3}})
+    with pytest.raises(ConfigError, match="ent_coef"):
+        rl.load_config("sac", {"train": {"ent_coef": "often"}})
+    with pytest.raises(ConfigError, match="unknown scenario"):
+        rl.train("ppo", "no-such-scenario", 10, seed=0, out_dir=tmp_path)
+    assert not list(tmp_path.iterdir())  # nothing trained or saved on a bad request
+
+
+def test_observation_space_mismatch_is_a_clear_error(ppo_model: Path) -> None:
+    agent = rl.load_rl_agent(ppo_model)
+    env = gym.make(av_mpc_env.env_id("cut-in"), config={"observation": {"type": "kinematics", "vehicles_count": 3}})
+    _, info = env.reset(seed=0)
+    with pytest.raises(ValueError, match="observation space"):
+        agent.reset(env.observation_space, env.action_space, info)
+
+
+def test_default_configs_validate() -> None:
+    ppo, sac = rl.load_config("ppo"), rl.load_config("sac")
+    assert ppo.train.total_timesteps == sac.train.total_timesteps == 200_000
+    assert ppo.model_dir == sac.model_dir == "models"
+
+
+def test_missing_stable_baselines3_says_how_to_install(monkeypatch: pytest.MonkeyPatch) -> None:
+    import sys
+
+    monkeypatch.setitem(sys.modules, "stable_baselines3", None)  # import now raises ImportError
+    with pytest.raises(ImportError, match=r'pip install -e "\.\[rl\]"'):
+        rl.train("ppo", "cut-in", 10, seed=0, out_dir=Path("unused"))
