@@ -73,10 +73,11 @@ def test_same_seed_same_policy(ppo_model: Path, tmp_path: Path) -> None:
 
 
 def test_sac_tiny_run_and_registered_agent(tmp_path: Path) -> None:
-    path = rl.train("sac", "cut-in", 300, seed=0, out_dir=tmp_path, config=TINY_SAC)
+    path = rl.train("sac", "cut-in", 300, seed=0, out_dir=tmp_path, config=TINY_SAC, progress=True)
     assert path.name == "sac-cut-in-seed0.zip"
-    loaded = make_agent(f"rl:{path.with_suffix('')}")  # SB3 style: the .zip may be left off
+    loaded = make_agent(f"rl:{path}")
     assert loaded.algo == "sac"
+    assert rl.load_rl_agent(path.with_suffix("")).algo == "sac"  # SB3 style: .zip may be left off
     agent = make_agent("sac", {"model_dir": str(tmp_path), "seed": 0})
     info = _run_episode(agent)
     assert all(math.isfinite(float(v)) for v in info["episode_metrics"].values())

@@ -259,7 +259,7 @@ def train(
     :param out_dir: where ``<algo>-<scenario>-seed<seed>.zip`` and its ``.json`` sidecar go.
     :param config: overrides of ``configs/agents/<algo>.yaml`` (e.g. ``{"train": {...}}``).
     :param randomized: train on the randomized variant of the scenario.
-    :param progress: show SB3's progress bar (needs ``tqdm`` and ``rich``).
+    :param progress: show a tqdm progress bar (on stderr).
     """
     algo = _check_algo(algo)
     cls = _algo_class(algo)
@@ -276,7 +276,8 @@ def train(
     try:
         model = cls("MlpPolicy", vec_env, seed=seed, device=cfg.device, verbose=0, **tc.sb3_kwargs())
         t0 = time.perf_counter()
-        model.learn(total_timesteps=budget, progress_bar=progress)
+        callback = _progress_callback(budget, f"{algo} {scenario}") if progress else None
+        model.learn(total_timesteps=budget, callback=callback)
         wall_s = time.perf_counter() - t0
         out_dir = Path(out_dir)
         out_dir.mkdir(parents=True, exist_ok=True)
@@ -287,6 +288,25 @@ def train(
         vec_env.close()
     sidecar_path(zip_path).write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n", encoding="utf-8")
     return zip_path
+
+
+def _progress_callback(total: int, desc: str) -> Any:
+    """A tqdm progress bar over env steps (SB3's own bar would need ``rich`` as well)."""
+    from stable_baselines3.common.callbacks import BaseCallback  # noqa: PLC0415
+    from tqdm import tqdm  # noqa: PLC0415
+
+    class ProgressBar(BaseCallback):
+        def _on_training_start(self) -> None:
+            self.bar = tqdm(total=total, unit="step", desc=desc)
+
+        def _on_step(self) -> bool:
+            self.bar.update(self.training_env.num_envs)
+            return True
+
+        def _on_training_end(self) -> None:
+            self.bar.close()
+
+    return ProgressBar()
 
 
 def _make_vec_env(scenario: str, randomized: bool, env_overrides: dict[str, Any] | None, n_envs: int) -> Any:
