@@ -12,7 +12,7 @@ Registered agents (``agents/__init__.py``):
 Per decision step (:meth:`AMAgent.act`) [ours where the paper is silent]:
 
 1. the scene gives the ego state (x, y, heading, speed, realised acceleration, yaw rate),
-   the lanes (road edges = outer lane borders minus half the ego width), the task
+   the lanes (the admissible corridor: the lanes the task involves, see :meth:`corridor`), the task
    (``target_lane``, ``return_lane``, ``desired_speed_mps``) and the other vehicles;
 2. obstacles: the ``max_count`` nearest present vehicles within ``range_m`` (centre
    distance), predicted at constant velocity (or constant acceleration, speed >= 0), each an
@@ -144,7 +144,9 @@ class AMAgent:
 
     # ------------------------------------------------------------------ scene -> instance
     def target_lane(self, view: SceneView) -> int:
-        """task.target_lane, then task.return_lane once the return lane is clear (overtake)."""
+        """task.target_lane, then task.return_lane once the return lane is clear (overtake):
+        after the ego has reached the target lane, no vehicle of the return lane may come
+        within [-clear_behind, +clear_ahead] of it over the horizon (constant speeds)."""
         target = int(round(view.task("target_lane")))
         ret = int(round(view.task("return_lane")))
         centres = view.lane("center_y_m")
@@ -153,9 +155,16 @@ class AMAgent:
         if ret < 0 or ret == target or not self._reached_target:
             return target
         t = self.config.task
-        dx = view.vehicles("x_m") - view.ego("x_m")
         in_lane = np.round(view.vehicles("lane")).astype(int) == ret
-        blocked = np.any(in_lane & (dx > -t.return_clear_behind_m) & (dx < t.return_clear_ahead_m))
+        if not np.any(in_lane):
+            return ret
+        # Relative positions over the horizon at constant speeds: the return lane must stay
+        # clear for the whole horizon (a slow leader 40 m ahead is caught within it).
+        horizon = np.arange(self.model.N + 1) * self.model.dt
+        dx0 = view.vehicles("x_m")[in_lane] - view.ego("x_m")
+        dv = view.vehicles("speed_mps")[in_lane] - view.ego("speed_mps")
+        dx = dx0[:, None] + dv[:, None] * horizon[None, :]
+        blocked = np.any((dx > -t.return_clear_behind_m) & (dx < t.return_clear_ahead_m))
         return target if blocked else ret
 
     def instance(self, view: SceneView) -> Instance:
@@ -167,10 +176,8 @@ class AMAgent:
         rate_cap = min(lim.yaw_rate_max_radps, lim.curvature_max_1pm * v0)
         theta_d0 = float(np.clip(view.ego("yaw_rate_radps"), -rate_cap, rate_cap))
         centres, widths = view.lane("center_y_m"), view.lane("width_m")
-        half_w = view.ego("width_m") / 2.0 + self.config.obstacles.road_margin_m
-        y_min = float(np.min(centres - widths / 2.0)) + half_w
-        y_max = float(np.max(centres + widths / 2.0)) - half_w
         lane = self.target_lane(view)
+        y_min, y_max = self.corridor(view, lane)
         d = self.model.delay_steps
         past = np.array(list(self._issued)[-d:], float) if d > 0 and len(self._issued) >= d else np.full(d, v0)
         return Instance(
@@ -188,6 +195,28 @@ class AMAgent:
             past_commands=past,
             x_stop=self.stop_x(view),
         )
+
+    def corridor(self, view: SceneView, lane: int) -> tuple[float, float]:
+        """Admissible range of the ego centre y [m]: the road edges (``task.corridor: road``)
+        (default) or [ours, ``task_lanes``] only the lanes the task involves — the ego's current lane,
+        the target lane and the return lane — so that lane changes stay the task's decision
+        and a braking leader is not overtaken through a lane nobody asked for. Minus half the
+        ego width and ``obstacles.road_margin_m``."""
+        centres, widths = view.lane("center_y_m"), view.lane("width_m")
+        if self.config.task.corridor == "road":
+            used = np.arange(len(centres))
+        else:
+            n = len(centres)
+            current = int(np.argmin(np.abs(centres - view.ego("y_m"))))
+            used = [current, lane, int(round(view.task("target_lane")))]
+            ret = int(round(view.task("return_lane")))
+            if ret >= 0:
+                used.append(ret)
+            used = np.clip(np.array(used), 0, n - 1)
+            used = np.arange(used.min(), used.max() + 1)
+        half_w = view.ego("width_m") / 2.0 + self.config.obstacles.road_margin_m
+        return (float(np.min(centres[used] - widths[used] / 2.0)) + half_w,
+                float(np.max(centres[used] + widths[used] / 2.0)) - half_w)
 
     def stop_x(self, view: SceneView) -> float:
         """Largest admissible ego-centre x: a red stop line ahead of the front bumper [ours],

@@ -70,8 +70,8 @@ class CostConfig:
     """
 
     lateral_y: float = spec(0.5, lo=0.0, doc="sum (y - y_target)^2 [1/m^2]")
-    heading: float = spec(5.0, lo=0.0, doc="sum theta^2 (lane direction is 0)")
-    yaw_rate: float = spec(5.0, lo=0.0, doc="sum theta_d^2")
+    heading: float = spec(20.0, lo=0.0, doc="sum theta^2 (lane direction is 0)")
+    yaw_rate: float = spec(20.0, lo=0.0, doc="sum theta_d^2")
     yaw_accel: float = spec(5.0, lo=0.0, doc="sum theta_dd^2")
     speed: float = spec(0.5, lo=0.0, doc="sum (v - v_desired)^2")
     accel: float = spec(0.5, lo=0.0, doc="sum a^2")
@@ -107,6 +107,9 @@ class IterationConfig:
     epsilon: float = spec(1.0e-3, lo=0.0, lo_open=True, doc="relative cost change to stop")
     heading_trust_rad: float = spec(0.1, lo=0.0, hi=3.2, lo_open=True)
     velocity_trust_mps: float = spec(3.0, lo=0.0, hi=50.0, lo_open=True, doc="joint only")
+    stop_when_collision_free: bool = spec(
+        False, doc="also stop once the true-model plan is collision free (the paper's clause)"
+    )
     solver: str = spec("fast", choices=("fast", "cvxpy"), doc="fast = persistent Clarabel")
     max_solver_iterations: int = spec(50, lo=5, hi=500)
 
@@ -127,11 +130,13 @@ class SysIdConfig:
 class TaskConfig:
     """When to come back after an overtake [ours; the task only names the two lanes]: once the
     ego has reached ``target_lane``, it targets ``return_lane`` as soon as no vehicle in that
-    lane is within [-clear_behind, +clear_ahead] of the ego (bumper-agnostic centre distance)."""
+    lane comes within [-clear_behind, +clear_ahead] of the ego (centre distance) over the
+    horizon, predicting both at constant speed."""
 
     return_clear_behind_m: float = spec(15.0, lo=0.0, hi=200.0)
     return_clear_ahead_m: float = spec(30.0, lo=0.0, hi=200.0)
     reached_tolerance_m: float = spec(1.0, lo=0.0, lo_open=True, hi=4.0)
+    corridor: str = spec("road", choices=("task_lanes", "road"), doc="lateral range allowed")
 
 
 @dataclass(frozen=True)

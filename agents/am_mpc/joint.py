@@ -24,7 +24,15 @@ import cvxpy as cp
 import numpy as np
 
 from agents.am_mpc.layers import LayerResult, _Layer, localize
-from agents.am_mpc.model import Instance, MotionModel, Plan, total_cost
+from agents.am_mpc.model import (
+    Instance,
+    MotionModel,
+    Plan,
+    collision_violation,
+    road_violation,
+    stop_violation,
+    total_cost,
+)
 
 
 class JointLayer(_Layer):
@@ -125,6 +133,15 @@ class SolveInfo:
     solve_time_s: float = 0.0
 
 
+def collision_free(inst: Instance, plan: Plan) -> bool:
+    """No true-model collision, road-edge or stop-line violation anywhere on the plan."""
+    return bool(
+        collision_violation(plan, inst).max(initial=0.0) <= 1e-9
+        and road_violation(plan, inst).max(initial=0.0) <= 1e-9
+        and stop_violation(plan, inst).max(initial=0.0) <= 1e-9
+    )
+
+
 def converged(previous: float, current: float, epsilon: float) -> bool:
     """Relative cost change below epsilon (absolute below epsilon for |J| < 1)."""
     return abs(current - previous) <= epsilon * max(1.0, abs(previous))
@@ -155,6 +172,8 @@ class JointSCP:
             info.iterations += 1
             info.costs.append(total_cost(self.model, local, plan))
             if converged(info.costs[-2], info.costs[-1], it.epsilon):
+                break
+            if it.stop_when_collision_free and collision_free(local, plan):
                 break
         info.cost = info.costs[-1] if info.ok else float("inf")
         info.solve_time_s = time.perf_counter() - t0

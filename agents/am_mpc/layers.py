@@ -245,7 +245,7 @@ class AngularLayer(_Layer):
         self.sx = cp.Parameter(N, name="sx")  # v_hat dt sin th_hat
         self.cy = cp.Parameter(N, name="cy")  # v_hat dt (sin th_hat - cos th_hat th_hat)
         self.sy = cp.Parameter(N, name="sy")  # v_hat dt cos th_hat
-        self.curv = cp.Parameter(N, nonneg=True, name="curv")  # kappa_max v_hat[1:]
+        self.curv = cp.Parameter(N, nonneg=True, name="curv")  # min(theta_d_max, kappa v_hat[1:])
         self.theta_hat = cp.Parameter(N, name="theta_hat")  # th_hat[1:]
         self.trust = cp.Parameter(nonneg=True, name="theta_trust")
         self.theta_dd = cp.Variable(N, name="theta_dd")
@@ -259,9 +259,8 @@ class AngularLayer(_Layer):
             th[1:] == th[:-1] + dt * thd[:-1] + (dt * dt / 2.0) * tdd,
             x[1:] == x[:-1] + self.cx - cp.multiply(self.sx, th[:-1]),
             y[1:] == y[:-1] + self.cy + cp.multiply(self.sy, th[:-1]),
-            cp.abs(thd[1:]) <= lim.yaw_rate_max_radps,
             cp.abs(tdd) <= lim.yaw_accel_max_radps2,
-            cp.abs(thd[1:]) <= self.curv,
+            cp.abs(thd[1:]) <= self.curv,  # min(theta_d_max, kappa v_hat): one row pair, not two
             cp.abs(th[1:] - self.theta_hat) <= self.trust,
         ]
         cost = self._shared_cost()
@@ -279,7 +278,8 @@ class AngularLayer(_Layer):
         self.sx.value = v * dt * s
         self.cy.value = v * dt * (s - c * th)
         self.sy.value = v * dt * c
-        self.curv.value = self.model.limits.curvature_max_1pm * np.maximum(last.v[1:], 0.0)
+        lim = self.model.limits
+        self.curv.value = np.minimum(lim.yaw_rate_max_radps, lim.curvature_max_1pm * np.maximum(last.v[1:], 0.0))
         self.theta_hat.value = last.theta[1:]
         self.trust.value = trust_rad
         r: SolveResult = self.solver.solve()

@@ -6,7 +6,10 @@
    true model rolled out from the measured state);
 2. angular layer (line 6): theta_dd with v fixed, linearized, trust region on theta;
 3. velocity layer (line 12): v_c with theta_dd fixed, CCP step, no trust region;
-4. repeat until the change of both layer costs is below epsilon, or the iteration cap.
+4. repeat until the change of both layer costs is below epsilon, or the iteration cap; with
+   ``iteration.stop_when_collision_free`` also as soon as the plan is collision free on the
+   true model (the paper's "... and the collision avoidance constraints are not satisfied"
+   loop condition; off by default: it stops before the costs converge).
 
 [ours] "Layer cost" = the common objective J (:func:`agents.am_mpc.model.total_cost`) on the
 true model after that layer, with the true collision violation in place of the slack; the
@@ -35,7 +38,7 @@ import time
 
 import numpy as np
 
-from agents.am_mpc.joint import JointSCP, SolveInfo, converged
+from agents.am_mpc.joint import JointSCP, SolveInfo, collision_free, converged
 from agents.am_mpc.layers import AngularLayer, VelocityLayer, localize
 from agents.am_mpc.model import Instance, MotionModel, Plan, total_cost
 
@@ -79,6 +82,7 @@ class AlternatingMinimization:
             info.iterations += 1
             info.costs += [j_theta, j_v]
             done = converged(j_theta_prev, j_theta, it.epsilon) and converged(j_v_prev, j_v, it.epsilon)
+            done = done or (it.stop_when_collision_free and collision_free(local, plan))
             j_theta_prev, j_v_prev = j_theta, j_v
             if done:
                 break

@@ -19,8 +19,8 @@ limits:
   yaw_accel_max_radps2: 1.0
 cost:
   lateral_y: 0.5
-  heading: 5.0
-  yaw_rate: 5.0
+  heading: 20.0
+  yaw_rate: 20.0
   yaw_accel: 5.0
   speed: 0.5
   accel: 0.5
@@ -46,6 +46,7 @@ iteration:
   epsilon: 0.001           # relative change of both layer costs
   heading_trust_rad: 0.1
   velocity_trust_mps: 3.0  # joint only
+  stop_when_collision_free: false  # true: also stop once collision free (paper's loop clause)
   solver: fast             # fast (persistent Clarabel) | cvxpy
   max_solver_iterations: 50
 sysid:
@@ -59,3 +60,4 @@ task:
   return_clear_behind_m: 15.0
   return_clear_ahead_m: 30.0
   reached_tolerance_m: 1.0
+  corridor: road           # road (all lanes) | task_lanes (current, target, return lanes only)
