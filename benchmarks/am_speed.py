@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 from pathlib import Path
 
@@ -32,7 +33,7 @@ METRICS = ("collision", "min_front_gap_m", "min_rear_gap_m", "speed_overshoot_pc
            "rms_jerk", "rms_accel", "stop_line_overrun_m")
 
 
-def run_episode(agent, scenario: str, seed: int, env_config: dict) -> tuple[dict, list[float], dict]:
+def run_episode(agent, scenario: str, seed: int, env_config: dict) -> tuple[dict, list[float], list[float], dict]:
     env_id = f"av_mpc_env/{scenario}{'-randomized' if seed else ''}-v0"
     env = gym.make(env_id, config=env_config)
     obs, info = env.reset(seed=seed)
@@ -43,7 +44,7 @@ def run_episode(agent, scenario: str, seed: int, env_config: dict) -> tuple[dict
         obs, _r, terminated, truncated, info = env.step(agent.act(obs))
         done = terminated or truncated
     env.close()
-    return info["episode_metrics"], agent.step_times_s[n0:], agent.stats()
+    return info["episode_metrics"], agent.step_times_s[n0:], agent.step_cpu_s[n0:], agent.stats()
 
 
 def main() -> None:
@@ -53,6 +54,8 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
     parser.add_argument("--tau", type=float, default=0.5, help="the env's actuator time constant [s]")
     parser.add_argument("--solver", choices=("fast", "cvxpy"), default="fast")
+    parser.add_argument("--agent-config", type=json.loads, default={},
+                        help='JSON overrides for every agent, e.g. \'{"task": {"corridor": "task_lanes"}}\'')
     parser.add_argument("--out", type=Path, default=Path("/tmp/am_speed.json"))
     args = parser.parse_args()
     env_config = {
@@ -60,38 +63,47 @@ def main() -> None:
         "action": {"mode": "velocity"},
         "ego": {"actuator": {"model": "first_order", "tau_s": args.tau}},
     }
-    report: dict = {"tau_s": args.tau, "solver": args.solver, "rows": []}
+    report: dict = {"tau_s": args.tau, "solver": args.solver, "agent_config": args.agent_config, "rows": []}
     for name in args.agents:
         all_ms: list[float] = []
+        all_cpu: list[float] = []
         for scenario in args.scenarios:
             env_id = f"av_mpc_env/{scenario}-v0"
             # identification on a copy of the env (same id and config), once per agent/scenario
-            agent = make_agent(name, {"sysid": {"env_id": env_id, "env_config": env_config},
-                                      "iteration": {"solver": args.solver}})
+            overrides = dict(args.agent_config)
+            overrides["sysid"] = {"env_id": env_id, "env_config": env_config}
+            overrides["iteration"] = {**overrides.get("iteration", {}), "solver": args.solver}
+            agent = make_agent(name, overrides)
             for seed in args.seeds:
                 t0 = time.perf_counter()
-                metrics, times, stats = run_episode(agent, scenario, seed, env_config)
+                metrics, times, cpu_times, stats = run_episode(agent, scenario, seed, env_config)
                 ms = np.asarray(times) * 1e3
+                cpu = np.asarray(cpu_times) * 1e3
                 all_ms += ms.tolist()
+                all_cpu += cpu.tolist()
                 row = {"agent": name, "scenario": scenario, "seed": seed, "steps": len(ms),
                        "ms_median": float(np.median(ms)), "ms_p95": float(np.percentile(ms, 95)),
-                       "ms_max": float(ms.max()), "iterations_mean": stats["iterations_mean"],
+                       "ms_max": float(ms.max()), "cpu_ms_median": float(np.median(cpu)),
+                       "cpu_ms_p95": float(np.percentile(cpu, 95)), "iterations_mean": stats["iterations_mean"],
                        "fallbacks": stats["fallbacks"], "tau_identified_s": stats["actuator_tau_s"],
                        "wall_s": time.perf_counter() - t0}
                 row.update({k: float(metrics[k]) for k in METRICS if k in metrics})
                 report["rows"].append(row)
                 print(f"{name:20s} {scenario:15s} seed {seed}: step {row['ms_median']:5.1f} / {row['ms_p95']:5.1f} / "
-                      f"{row['ms_max']:5.1f} ms (median/p95/max), it {row['iterations_mean']:.2f}, "
+                      f"{row['ms_max']:5.1f} ms (median/p95/max; CPU {row['cpu_ms_median']:4.1f} / {row['cpu_ms_p95']:5.1f}), it {row['iterations_mean']:.2f}, "
                       f"fallbacks {row['fallbacks']:.0f}, tau {row['tau_identified_s']:.3f} | "
                       f"coll {row['collision']:.0f} front {row['min_front_gap_m']:.1f} m rear {row['min_rear_gap_m']:.1f} m "
                       f"overshoot {row['speed_overshoot_pct']:.1f} % sign-changes {row['accel_sign_changes']:.0f} "
                       f"rms jerk {row['rms_jerk']:.2f}")
-        a = np.asarray(all_ms)
+        a, c = np.asarray(all_ms), np.asarray(all_cpu)
         summary = {"median_ms": float(np.median(a)), "p95_ms": float(np.percentile(a, 95)),
-                   "max_ms": float(a.max()), "steps": int(a.size)}
+                   "max_ms": float(a.max()), "cpu_median_ms": float(np.median(c)),
+                   "cpu_p95_ms": float(np.percentile(c, 95)), "steps": int(a.size),
+                   "load_avg_1min": os.getloadavg()[0]}
         report[name] = summary
         print(f"== {name}: {summary['steps']} decision steps, median {summary['median_ms']:.1f} ms, "
-              f"p95 {summary['p95_ms']:.1f} ms, max {summary['max_ms']:.1f} ms "
+              f"p95 {summary['p95_ms']:.1f} ms, max {summary['max_ms']:.1f} ms; CPU median "
+              f"{summary['cpu_median_ms']:.1f} ms, p95 {summary['cpu_p95_ms']:.1f} ms; load {summary['load_avg_1min']:.1f} "
               f"(target median <= 50, p95 <= 100)")
     args.out.write_text(json.dumps(report, indent=2))
     print(f"wrote {args.out}")

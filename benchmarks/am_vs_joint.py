@@ -65,9 +65,10 @@ def record(scenarios: tuple[str, ...], stride: int, seeds: tuple[int, ...]) -> l
     return problems
 
 
-def solve_all(problems: list[dict], init: str) -> list[dict]:
+def solve_all(problems: list[dict], init: str, stop_when_collision_free: bool = False) -> list[dict]:
     """Solve each problem with AM and joint (interleaved, so machine noise hits both)."""
-    model = MotionModel(load_am_config(AGENT_CONFIG))
+    config = dict(AGENT_CONFIG, iteration={"stop_when_collision_free": stop_when_collision_free})
+    model = MotionModel(load_am_config(config))
     am, joint = AlternatingMinimization(model), JointSCP(model)
     warm = problems[0]
     for solver in (am, joint):  # first solves include the Clarabel set-up: not timed
@@ -140,6 +141,8 @@ def main() -> None:
     parser.add_argument("--init", choices=("warm", "cold", "both"), default="both")
     parser.add_argument("--problems", type=Path, default=None, help="reuse a recorded pickle")
     parser.add_argument("--save-problems", type=Path, default=None)
+    parser.add_argument("--stop-when-collision-free", action="store_true",
+                        help="both solvers also stop once collision free (the paper's loop clause)")
     parser.add_argument("--out", type=Path, default=Path("/tmp/am_vs_joint.json"))
     args = parser.parse_args()
     if args.problems is not None:
@@ -150,9 +153,10 @@ def main() -> None:
         print(f"recorded {len(problems)} problem instances in {time.perf_counter() - t0:.0f} s")
     if args.save_problems is not None:
         args.save_problems.write_bytes(pickle.dumps(problems))
-    report = {"problems": len(problems), "stride": args.stride, "seeds": args.seeds}
+    report = {"problems": len(problems), "stride": args.stride, "seeds": args.seeds,
+              "stop_when_collision_free": args.stop_when_collision_free}
     for init in (("warm", "cold") if args.init == "both" else (args.init,)):
-        rows = solve_all(problems, init)
+        rows = solve_all(problems, init, args.stop_when_collision_free)
         report[init] = summarize(rows)
         s = report[init]
         print(f"\n== init: {init} ({s['both_solved']}/{s['instances']} solved by both)")

@@ -68,6 +68,7 @@ class AMAgent:
         self.scale: ActionScale | None = None
         self.decision_steps = 1
         self.step_times_s: list[float] = []
+        self.step_cpu_s: list[float] = []
         self.qp_solves: list[int] = []
         self.sources: dict[str, int] = {}
         self._issued: deque[float] = deque(maxlen=max(1, self.model.delay_steps))
@@ -106,7 +107,7 @@ class AMAgent:
     # ------------------------------------------------------------------ acting
     def act(self, obs: Any) -> np.ndarray:
         """Plan and return the first command, float32 in the action space."""
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         if self.mpc is None or self.scale is None:
             raise RuntimeError("call reset() before act()")
         view = SceneView(obs)
@@ -124,6 +125,9 @@ class AMAgent:
         if self.mpc.last_info is not None:
             self.qp_solves.append(self.mpc.last_info.qp_solves)
         self.step_times_s.append(time.perf_counter() - t0)
+        # CPU time of this process: the wall time an unloaded core would need (the benchmark
+        # machine is shared; wall time includes waiting for the CPU).
+        self.step_cpu_s.append(time.process_time() - c0)
         return action
 
     def _action(self, view: SceneView, plan) -> np.ndarray:
@@ -269,6 +273,7 @@ class AMAgent:
     def stats(self) -> dict[str, float]:
         c = self.mpc.counts if self.mpc is not None else {}
         ms = np.asarray(self.step_times_s) * 1e3
+        cpu = np.asarray(self.step_cpu_s) * 1e3
         solves = c.get("solves", 0)
         out = {
             "solves": float(solves),
@@ -282,6 +287,8 @@ class AMAgent:
             "step_time_ms_median": float(np.median(ms)) if len(ms) else 0.0,
             "step_time_ms_p95": float(np.percentile(ms, 95)) if len(ms) else 0.0,
             "step_time_ms_max": float(ms.max()) if len(ms) else 0.0,
+            "step_cpu_ms_median": float(np.median(cpu)) if len(cpu) else 0.0,
+            "step_cpu_ms_p95": float(np.percentile(cpu, 95)) if len(cpu) else 0.0,
             "actuator_tau_s": float(self.model.tau_s) if self.model.actuator == "first_order" else 0.0,
             "actuator_dead_time_s": float(self.model.delay_steps * self.model.dt),
             "actuator_identified": 1.0 if self.fit is not None else 0.0,
