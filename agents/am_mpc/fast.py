@@ -108,11 +108,17 @@ class PersistentClarabel:
         self._R_P = sp.csr_matrix(R_P[P_ord.data.astype(np.int64)])
         self._solver: clarabel.DefaultSolver | None = None
         self._p_data: np.ndarray | None = None
+        #: parameter values by parameter id, set by the caller (unvalidated, float arrays of
+        #: the parameter's shape); a parameter missing here is read from its ``.value``.
+        self.values: dict[int, np.ndarray] = {}
 
     def _param_vector(self) -> np.ndarray:
         pp = self._pp
         return get_parameter_vector(
-            pp.total_param_size, pp.param_id_to_col, pp.param_id_to_size, lambda i: np.asarray(pp.id_to_param[i].value)
+            pp.total_param_size,
+            pp.param_id_to_col,
+            pp.param_id_to_size,
+            lambda i: self.values[i] if i in self.values else np.asarray(pp.id_to_param[i].value),
         )
 
     def _data(self) -> tuple[np.ndarray, np.ndarray, float, np.ndarray, np.ndarray]:

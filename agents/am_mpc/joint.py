@@ -98,16 +98,23 @@ class JointLayer(_Layer):
         v, th = last.v[:-1], last.theta[:-1]
         c, s = np.cos(th), np.sin(th)
         self._set_shared(inst, last.x, last.y)
-        self.v0.value, self.a0.value, self.v_desired.value = inst.v0, inst.a0, inst.v_desired
-        self.theta0.value, self.theta_d0.value = inst.theta0, inst.theta_d0
-        self.cth.value, self.sth.value = c * dt, s * dt
-        self.vs.value, self.vc_.value = v * s * dt, v * c * dt
-        self.ox.value, self.oy.value = v * s * th * dt, -v * c * th * dt
-        self.theta_hat.value = last.theta[1:]
-        self.v_c_hat.value = last.v_c
-        self.theta_trust.value, self.v_trust.value = theta_trust, v_trust
+        self.set(self.v0, inst.v0)
+        self.set(self.a0, inst.a0)
+        self.set(self.v_desired, inst.v_desired)
+        self.set(self.theta0, inst.theta0)
+        self.set(self.theta_d0, inst.theta_d0)
+        self.set(self.cth, c * dt)
+        self.set(self.sth, s * dt)
+        self.set(self.vs, v * s * dt)
+        self.set(self.vc_, v * c * dt)
+        self.set(self.ox, v * s * th * dt)
+        self.set(self.oy, -v * c * th * dt)
+        self.set(self.theta_hat, last.theta[1:])
+        self.set(self.v_c_hat, last.v_c)
+        self.set(self.theta_trust, theta_trust)
+        self.set(self.v_trust, v_trust)
         if self.past is not None:
-            self.past.value = self.model.applied_commands(last.v_c, inst.past_commands)[:d]
+            self.set(self.past, self.model.applied_commands(last.v_c, inst.past_commands)[:d])
         r = self.solver.solve()
         if not r.ok:
             return LayerResult(False, r.status, np.inf, None, None, r.iterations)

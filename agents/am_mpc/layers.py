@@ -206,18 +206,31 @@ class _Layer:
         gx, gy, rhs = collision_rows(inst.obstacles, x_hat, y_hat)
         if self.M == 0:  # one dummy slot that always holds
             gx, gy, rhs = np.zeros((1, self.N)), np.zeros((1, self.N)), -np.ones((1, self.N))
-        self.gx.value, self.gy.value, self.rhs.value = gx, gy, rhs
-        self.y_target.value = inst.y_target
-        self.y_min.value, self.y_max.value = inst.y_min, inst.y_max
-        self.x_f.value = reference_x_final(self.model, inst)
-        self.x0.value, self.y0.value = inst.x0, inst.y0
-        self.x_stop.value = float(min(inst.x_stop - inst.x0, FAR_M))
+        self.set(self.gx, gx)
+        self.set(self.gy, gy)
+        self.set(self.rhs, rhs)
+        self.set(self.y_target, inst.y_target)
+        self.set(self.y_min, inst.y_min)
+        self.set(self.y_max, inst.y_max)
+        self.set(self.x_f, reference_x_final(self.model, inst))
+        self.set(self.x0, inst.x0)
+        self.set(self.y0, inst.y0)
+        self.set(self.x_stop, float(min(inst.x_stop - inst.x0, FAR_M)))
+
+    def set(self, param: cp.Parameter, value) -> None:
+        """Give ``param`` a value. The fast path stores the array for the solver directly
+        (CVXPY's ``.value`` setter validates every assignment: ~2 ms per QP here)."""
+        if self._fast:
+            self.solver.values[param.id] = np.asarray(value, dtype=float)
+        else:
+            param.value = value
 
     def _build(self, objective: cp.Expression, constraints: list, outputs: dict[str, cp.Variable]) -> None:
         self.problem = cp.Problem(cp.Minimize(objective), constraints)
         assert self.problem.is_dpp(), f"{type(self).__name__} must be DPP"
         cfg = self.model.config.iteration
         self.solver = make_solver(cfg.solver, self.problem, outputs, cfg.max_solver_iterations)
+        self._fast = cfg.solver == "fast"
 
 
 class AngularLayer(_Layer):
@@ -273,15 +286,16 @@ class AngularLayer(_Layer):
         v, th = last.v[:-1], last.theta[:-1]
         c, s = np.cos(th), np.sin(th)
         self._set_shared(inst, last.x, last.y)
-        self.theta0.value, self.theta_d0.value = inst.theta0, inst.theta_d0
-        self.cx.value = v * dt * (c + s * th)
-        self.sx.value = v * dt * s
-        self.cy.value = v * dt * (s - c * th)
-        self.sy.value = v * dt * c
+        self.set(self.theta0, inst.theta0)
+        self.set(self.theta_d0, inst.theta_d0)
+        self.set(self.cx, v * dt * (c + s * th))
+        self.set(self.sx, v * dt * s)
+        self.set(self.cy, v * dt * (s - c * th))
+        self.set(self.sy, v * dt * c)
         lim = self.model.limits
-        self.curv.value = np.minimum(lim.yaw_rate_max_radps, lim.curvature_max_1pm * np.maximum(last.v[1:], 0.0))
-        self.theta_hat.value = last.theta[1:]
-        self.trust.value = trust_rad
+        self.set(self.curv, np.minimum(lim.yaw_rate_max_radps, lim.curvature_max_1pm * np.maximum(last.v[1:], 0.0)))
+        self.set(self.theta_hat, last.theta[1:])
+        self.set(self.trust, trust_rad)
         r: SolveResult = self.solver.solve()
         if not r.ok:
             return LayerResult(False, r.status, np.inf, None, None, r.iterations)
@@ -343,11 +357,13 @@ class VelocityLayer(_Layer):
         """One CCP step: collision rows linearized at the last iterate's positions."""
         dt, d = self.dt, self.model.delay_steps
         self._set_shared(inst, last.x, last.y)
-        self.v0.value, self.a0.value, self.v_desired.value = inst.v0, inst.a0, inst.v_desired
-        self.cth.value = np.cos(last.theta[:-1]) * dt
-        self.sth.value = np.sin(last.theta[:-1]) * dt
+        self.set(self.v0, inst.v0)
+        self.set(self.a0, inst.a0)
+        self.set(self.v_desired, inst.v_desired)
+        self.set(self.cth, np.cos(last.theta[:-1]) * dt)
+        self.set(self.sth, np.sin(last.theta[:-1]) * dt)
         if self.past is not None:
-            self.past.value = self.model.applied_commands(last.v_c, inst.past_commands)[:d]
+            self.set(self.past, self.model.applied_commands(last.v_c, inst.past_commands)[:d])
         r: SolveResult = self.solver.solve()
         if not r.ok:
             return LayerResult(False, r.status, np.inf, None, None, r.iterations)
