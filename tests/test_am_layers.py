@@ -141,3 +141,20 @@ def test_localize_keeps_the_cost(model):
     assert total_cost(model, shifted, plan) == pytest.approx(
         total_cost(model, local, model.rollout(local, plan.v_c, plan.theta_dd)), rel=1e-9
     )
+
+
+def test_dead_time_uses_the_issued_commands():
+    """With a 0.2 s dead time the first two steps follow the already issued commands."""
+    from dataclasses import replace
+
+    model = MotionModel(load_am_config({"actuator": {"model": "first_order", "tau_s": 0.5, "dead_time_s": 0.2}}))
+    assert model.delay_steps == 2
+    inst = replace(free_road_instance(model, v0=15.0, v_desired=25.0), past_commands=np.array([15.0, 14.0]))
+    am = AlternatingMinimization(model)
+    plan, info = am.solve(inst, model.lane_following_plan(inst))
+    assert info.ok
+    alpha = model.alpha
+    v1 = alpha * 15.0 + (1 - alpha) * 15.0
+    v2 = alpha * v1 + (1 - alpha) * 14.0
+    np.testing.assert_allclose(plan.v[1:3], [v1, v2], atol=1e-9)
+    assert plan.v[-1] > 20.0  # and the free commands then accelerate towards 25 m/s
