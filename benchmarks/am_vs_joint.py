@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import pickle
 import time
 from pathlib import Path
@@ -79,9 +80,10 @@ def solve_all(problems: list[dict], init: str, stop_when_collision_free: bool = 
         guess = p["guess"] if init == "warm" else model.lane_following_plan(inst)
         row = {"scenario": p["scenario"], "seed": p["seed"], "step": p["step"]}
         for name, solver in (("am", am), ("joint", joint)):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             _plan, info = solver.solve(inst, guess)
             row[f"{name}_ms"] = (time.perf_counter() - t0) * 1e3
+            row[f"{name}_cpu_ms"] = (time.process_time() - c0) * 1e3  # robust to a loaded machine
             row[f"{name}_ok"] = info.ok
             row[f"{name}_iterations"] = info.iterations
             row[f"{name}_qp_solves"] = info.qp_solves
@@ -95,7 +97,10 @@ def summarize(rows: list[dict]) -> dict:
     out = {"instances": len(rows), "both_solved": len(ok)}
     for name in ("am", "joint"):
         ms = np.array([r[f"{name}_ms"] for r in ok])
+        cpu = np.array([r[f"{name}_cpu_ms"] for r in ok])
         out[name] = {
+            "cpu_ms_median": float(np.median(cpu)),
+            "cpu_ms_p95": float(np.percentile(cpu, 95)),
             "solve_ms_median": float(np.median(ms)),
             "solve_ms_p95": float(np.percentile(ms, 95)),
             "solve_ms_mean": float(ms.mean()),
@@ -119,6 +124,8 @@ def summarize(rows: list[dict]) -> dict:
     out["speedup_median"] = out["joint"]["solve_ms_median"] / out["am"]["solve_ms_median"]
     out["speedup_p95"] = out["joint"]["solve_ms_p95"] / out["am"]["solve_ms_p95"]
     out["speedup_per_instance_median"] = float(np.median([r["joint_ms"] / r["am_ms"] for r in ok]))
+    out["speedup_cpu_median"] = out["joint"]["cpu_ms_median"] / out["am"]["cpu_ms_median"]
+    out["load_avg_1min"] = os.getloadavg()[0]
     by = {}
     for s in sorted({r["scenario"] for r in ok}):
         sub = [r for r in ok if r["scenario"] == s]
@@ -160,14 +167,15 @@ def main() -> None:
         report[init] = summarize(rows)
         s = report[init]
         print(f"\n== init: {init} ({s['both_solved']}/{s['instances']} solved by both)")
-        print(f"{'':8s}{'median ms':>10s}{'p95 ms':>9s}{'iters':>7s}{'QPs':>6s}{'fail':>6s}")
+        print(f"{'':8s}{'median ms':>10s}{'p95 ms':>9s}{'CPU med':>9s}{'CPU p95':>9s}{'iters':>7s}{'QPs':>6s}{'fail':>6s}")
         for name in ("am", "joint"):
             r = s[name]
-            print(f"{name:8s}{r['solve_ms_median']:10.1f}{r['solve_ms_p95']:9.1f}{r['iterations_mean']:7.2f}"
-                  f"{r['qp_solves_mean']:6.2f}{r['failures']:6d}")
+            print(f"{name:8s}{r['solve_ms_median']:10.1f}{r['solve_ms_p95']:9.1f}{r['cpu_ms_median']:9.1f}"
+                  f"{r['cpu_ms_p95']:9.1f}{r['iterations_mean']:7.2f}{r['qp_solves_mean']:6.2f}{r['failures']:6d}")
         g = s["cost_gap_am_vs_joint"]
         print(f"speed-up joint/AM: median {s['speedup_median']:.2f}x, p95 {s['speedup_p95']:.2f}x, "
-              f"per-instance median {s['speedup_per_instance_median']:.2f}x")
+              f"per-instance median {s['speedup_per_instance_median']:.2f}x, CPU median {s['speedup_cpu_median']:.2f}x "
+              f"(load {s['load_avg_1min']:.1f})")
         print(f"cost gap AM vs joint: median {g['median_pct']:+.2f} %, p95 {g['p95_pct']:+.2f} %, "
               f"within 1 % or better: {100 * g['share_within_1pct_or_better']:.0f} %, "
               f"AM better: {100 * g['share_am_better']:.0f} %, total-cost ratio {g['total_cost_ratio']:.4f}")
