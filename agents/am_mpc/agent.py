@@ -30,8 +30,9 @@ Per decision step (:meth:`AMAgent.act`) [ours where the paper is silent]:
 Actuator identification (``actuator.model: identified``): at the first :meth:`reset` the agent
 builds a copy of the env — id from ``sysid.env_id`` or ``info["env_id"]``, overrides from
 ``sysid.env_config`` or ``info["env_config"]`` — and fits tau and the dead time to a step
-response (:mod:`agents.am_mpc.sysid`). Without an env id it uses ``actuator.tau_s`` and reports
-``actuator_identified = 0`` in :meth:`stats`; :meth:`identify` can also be called explicitly.
+response (:mod:`agents.am_mpc.sysid`), again whenever the env id or overrides change. Without an
+env id it uses ``actuator.tau_s`` and reports ``actuator_identified = 0`` in :meth:`stats`;
+:meth:`identify` can also be called explicitly.
 """
 
 from __future__ import annotations
@@ -45,7 +46,7 @@ import gymnasium as gym
 import numpy as np
 
 from av_mpc_env.action_scale import ActionScale
-from av_mpc_env.scene import SceneView
+from av_mpc_env.scene import VEH, SceneView
 
 from agents.am_mpc.config import AMConfig, load_am_config
 from agents.am_mpc.model import Instance, MotionModel, Obstacles
@@ -63,6 +64,7 @@ class AMAgent:
         self.config = config
         self.name = config.name
         self.fit: ActuatorFit | None = None
+        self._identified_for: tuple[str, str] | None = None
         self.model = MotionModel(config)
         self.mpc: RecedingHorizonMPC | None = None
         self.scale: ActionScale | None = None
@@ -89,13 +91,16 @@ class AMAgent:
         self.scale = ActionScale.from_info(info)
         dt = float(info.get("dt_s", self.config.dt_s))
         self.decision_steps = max(1, int(round(dt / self.config.dt_s)))
-        if self.config.actuator.model == "identified" and self.fit is None:
+        if self.config.actuator.model == "identified":
             env_id = self.config.sysid.env_id or info.get("env_id")
             env_config = self.config.sysid.env_config or info.get("env_config")
-            if env_id:
+            key = (env_id, repr(env_config))
+            # identify once per env (id + config); a new env (e.g. another tau) is re-identified
+            if env_id and key != self._identified_for:
                 try:
                     self.identify(env_id, env_config)
-                except Exception:  # identification is best effort; keep the configured tau
+                    self._identified_for = key
+                except Exception:  # noqa: BLE001 - best effort; keep the configured tau
                     self.fit = None
         if self.mpc is None:
             self.mpc = RecedingHorizonMPC(self.model)
@@ -241,8 +246,6 @@ class AMAgent:
         if M == 0:
             return out
         rows = view.obs["vehicles"]
-        from av_mpc_env.scene import VEH
-
         rows = rows[rows[:, VEH["presence"]] > 0.5]
         ex, ey = view.ego("x_m"), view.ego("y_m")
         dist = np.hypot(rows[:, VEH["x_m"]] - ex, rows[:, VEH["y_m"]] - ey)
