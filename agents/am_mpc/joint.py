@@ -80,13 +80,17 @@ class JointLayer(_Layer):
             vc <= lim.v_max_mps,
             acc[d:] >= lim.a_min_mps2,
             acc[d:] <= lim.a_max_mps2,
-            cp.abs(thd[1:]) <= lim.yaw_rate_max_radps,
-            cp.abs(tdd) <= lim.yaw_accel_max_radps2,
+            thd[1:] <= lim.yaw_rate_max_radps,
+            -(thd[1:]) <= lim.yaw_rate_max_radps,
+            tdd <= lim.yaw_accel_max_radps2,
             # curvature |theta_d| <= kappa v: linear jointly (rows the commands can reach)
+            -(tdd) <= lim.yaw_accel_max_radps2,
             thd[1 + d :] <= lim.curvature_max_1pm * v[1 + d :],
             -thd[1 + d :] <= lim.curvature_max_1pm * v[1 + d :],
-            cp.abs(th[1:] - self.theta_hat) <= self.theta_trust,
-            cp.abs(vc - self.v_c_hat) <= self.v_trust,
+            th[1:] - self.theta_hat <= self.theta_trust,
+            -(th[1:] - self.theta_hat) <= self.theta_trust,
+            vc - self.v_c_hat <= self.v_trust,
+            -(vc - self.v_c_hat) <= self.v_trust,
         ]
         cost = self._shared_cost()
         self._heading_cost(cost, th, thd, tdd)

@@ -233,6 +233,10 @@ class _Layer:
         self._fast = cfg.solver == "fast"
 
 
+# |e| <= b is written as the two rows e <= b, -e <= b: CVXPY's abs() would add an auxiliary
+# variable and a third row per entry.
+
+
 class AngularLayer(_Layer):
     """Algorithm 1 line 6: min over theta_dd of J_theta + w_theta sum s_theta.
 
@@ -272,9 +276,12 @@ class AngularLayer(_Layer):
             th[1:] == th[:-1] + dt * thd[:-1] + (dt * dt / 2.0) * tdd,
             x[1:] == x[:-1] + self.cx - cp.multiply(self.sx, th[:-1]),
             y[1:] == y[:-1] + self.cy + cp.multiply(self.sy, th[:-1]),
-            cp.abs(tdd) <= lim.yaw_accel_max_radps2,
-            cp.abs(thd[1:]) <= self.curv,  # min(theta_d_max, kappa v_hat): one row pair, not two
-            cp.abs(th[1:] - self.theta_hat) <= self.trust,
+            tdd <= lim.yaw_accel_max_radps2,
+            -(tdd) <= lim.yaw_accel_max_radps2,
+            thd[1:] <= self.curv,  # min(theta_d_max, kappa v_hat): one row pair, not two
+            -(thd[1:]) <= self.curv,
+            th[1:] - self.theta_hat <= self.trust,
+            -(th[1:] - self.theta_hat) <= self.trust,
         ]
         cost = self._shared_cost()
         self._heading_cost(cost, th, thd, tdd)
