@@ -104,6 +104,9 @@ class AMAgent:
                     self.fit = None
         if self.mpc is None:
             self.mpc = RecedingHorizonMPC(self.model)
+            # Warm-up solve: Clarabel's first solve allocates and factorizes symbolically
+            # (~0.1 s); do it here, not in the first decision step.
+            self.mpc.solver.solve(*_warm_up_problem(self.model))
         self.mpc.reset()
         self._issued = deque(maxlen=max(1, self.model.delay_steps))
         self._reached_target = False
@@ -297,6 +300,13 @@ class AMAgent:
             "actuator_identified": 1.0 if self.fit is not None else 0.0,
         }
         return out
+
+
+def _warm_up_problem(model: MotionModel):
+    from agents.am_mpc.instances import free_road_instance
+
+    inst = free_road_instance(model, v0=15.0, v_desired=20.0)
+    return inst, model.lane_following_plan(inst)
 
 
 def _make(config: dict[str, Any] | None, name: str, where: str) -> AMAgent:
