@@ -16,6 +16,7 @@ overrides a small method (``_create_vehicles``, ``_event_time_s``, ...). The bas
 
 from __future__ import annotations
 
+import copy
 import math
 from typing import Any, ClassVar
 
@@ -430,6 +431,9 @@ class ScenarioEnv(AbstractEnv):
             # step() computed the terms for the reward already; reset() has not
             "rewards": self._last_rewards if self.decision_steps else self._rewards(action),
         }
+        if self.decision_steps == 0:  # reset: how to build a copy (e.g. to identify the actuator)
+            info["env_id"] = self.spec.id if self.spec is not None else f"av_mpc_env/{self.scenario_name}-v0"
+            info["env_config"] = copy.deepcopy(self._overrides)
         return info
 
     # ------------------------------------------------------------------ rendering
