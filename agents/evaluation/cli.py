@@ -104,7 +104,12 @@ def resolved_configs(exp: Experiment) -> dict[str, dict[str, Any]]:
         cfg = load_scenario_config(s, deep_merge(exp.env_config(s), {"randomized": exp.randomized}))
         configs[f"scenario-{s}"] = to_dict(cfg)
     for a in exp.agents:
-        make_agent(a.agent, a.config)  # unknown agent, bad config or missing model fail here
+        agent = make_agent(a.agent, a.config)  # unknown agent, bad config or missing rl:PATH fail here
+        model_path = getattr(agent, "model_path", None)  # ppo / sac: one model per scenario
+        if callable(model_path):
+            for s in exp.scenarios:
+                if a.runs_on(s):
+                    model_path(s)  # raises FileNotFoundError with the `av-mpc train` command
         base = {"path": a.agent[3:]} if a.agent.startswith("rl:") else load_agent_config(a.agent)
         configs[f"agent-{a.name}"] = deep_merge(base, a.config)
     return configs
