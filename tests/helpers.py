@@ -38,3 +38,20 @@ def cc_policy(env: gym.Env, decel_mps2: float = -0.981) -> Callable[[Any], np.nd
         return base.action_scale.to_action(accel, 0.0)
 
     return policy
+
+
+def run_agent(env: gym.Env, agent: Any, seed: int = 0) -> tuple[dict[str, Any], list[Any]]:
+    """Run one episode of an Agent (reset with the env's spaces and reset info).
+
+    Checks every action is float32 and in the action space; returns (final info, observations).
+    """
+    obs, info = env.reset(seed=seed)
+    agent.reset(env.observation_space, env.action_space, info)
+    observations = [obs]
+    while True:
+        action = agent.act(obs)
+        assert action.dtype == np.float32 and env.action_space.contains(action), action
+        obs, _, terminated, truncated, info = env.step(action)
+        observations.append(obs)
+        if terminated or truncated:
+            return info, observations

@@ -10,6 +10,7 @@ from agents.am_mpc.config import ConfigError, load_am_config
 from agents.am_mpc.instances import free_road_instance
 from agents.am_mpc.model import MotionModel
 from agents.am_mpc.mpc import RecedingHorizonMPC
+from tests.helpers import run_agent
 
 STAT_KEYS = {"solves", "iterations_mean", "solver_failures", "fallbacks", "step_time_ms_mean",
              "step_time_ms_p95", "step_time_ms_max"}
@@ -75,14 +76,8 @@ def test_short_episode_in_the_env():
     config = {"observation": {"type": "scene"}, "action": {"mode": "velocity"}, "duration_s": 3.0}
     env = gym.make("av_mpc_env/lane-change-v0", config=config)
     agent = make_agent("am-mpc", {"sysid": {"env_id": "av_mpc_env/lane-change-v0", "env_config": config}})
-    obs, info = env.reset(seed=0)
-    agent.reset(env.observation_space, env.action_space, info)
-    done = False
-    while not done:
-        action = agent.act(obs)
-        assert action.dtype == np.float32 and env.action_space.contains(action)
-        obs, _r, terminated, truncated, info = env.step(action)
-        done = terminated or truncated
+    info, observations = run_agent(env, agent, seed=0)
+    obs = observations[-1]
     stats = agent.stats()
     assert STAT_KEYS <= set(stats)
     assert stats["solves"] == 30 and stats["fallbacks"] == 0

@@ -11,7 +11,7 @@ from gymnasium.utils.env_checker import check_env
 
 import agents
 import av_mpc_env
-from tests.helpers import cc_policy
+from tests.helpers import cc_policy, run_agent
 
 SCENARIOS = av_mpc_env.SCENARIO_NAMES
 
@@ -28,14 +28,7 @@ def test_env_checker_passes(scenario: str, obs_type: str) -> None:
 def _run_follower(scenario: str, seed: int = 0, randomized: bool = False, **config):
     env = gym.make(av_mpc_env.env_id(scenario, randomized), config={"observation": {"type": "both"}, **config})
     agent = agents.make_agent("idm-follower")
-    obs, info = env.reset(seed=seed)
-    agent.reset(env.observation_space, env.action_space, info)
-    observations = [obs]
-    while True:
-        obs, _, terminated, truncated, info = env.step(agent.act(obs["scene"]))
-        observations.append(obs)
-        if terminated or truncated:
-            return info, observations
+    return run_agent(env, agent, seed)
 
 
 @pytest.mark.parametrize("randomized", [False, True])

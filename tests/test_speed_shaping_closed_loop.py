@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import gymnasium as gym
 import numpy as np
 import pytest
 
 from agents import make_agent
 from agents.speed_shaping.toy import ToyCutIn
+from tests.helpers import run_agent
 
 
 @pytest.mark.parametrize("name", ["speed-shaping-mpc", "speed-shaping-mpc-constant-slack", "mpc-no-penalty"])
@@ -20,22 +22,9 @@ def test_toy_cut_in_stops_safely(name):
 
 
 def run_env(name: str, seed: int = 0, config: dict | None = None) -> tuple[dict, dict]:
-    gym = pytest.importorskip("gymnasium")
-    try:
-        import av_mpc_env  # noqa: F401
-
-        env = gym.make("av_mpc_env/cut-in-v0", config={"observation": {"type": "scene"}})
-    except Exception as exc:  # the environment package is developed concurrently
-        pytest.skip(f"av_mpc_env/cut-in-v0 not available: {exc}")
-    obs, info = env.reset(seed=seed)
+    env = gym.make("av_mpc_env/cut-in-v0", config={"observation": {"type": "scene"}})
     agent = make_agent(name, config)
-    agent.reset(env.observation_space, env.action_space, info)
-    done = False
-    while not done:
-        action = agent.act(obs)
-        assert action.dtype == np.float32 and env.action_space.contains(action)
-        obs, _, terminated, truncated, info = env.step(action)
-        done = terminated or truncated
+    info, _ = run_agent(env, agent, seed)
     env.close()
     return info["episode_metrics"], agent.stats()
 
