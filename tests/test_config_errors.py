@@ -77,3 +77,5 @@ def test_configure_through_unwrapped_takes_effect_at_reset() -> None:
     assert env.unwrapped.vehicle.speed == pytest.approx(5.0)
     with pytest.raises(ConfigError, match="unknown key"):
         env.unwrapped.configure({"bogus": 1})
+    env.reset(seed=0)  # the rejected override left the config as it was
+    assert env.unwrapped.vehicle.speed == pytest.approx(5.0)

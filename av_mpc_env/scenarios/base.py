@@ -95,9 +95,9 @@ class ScenarioEnv(AbstractEnv):
     def configure(self, config: dict[str, Any] | None) -> None:
         """Merge ``config`` into the scenario config (validated); takes effect at reset."""
         if config:
-            self._overrides = deep_merge(self._overrides, config)
-            self.base_cfg = load_scenario_config(self.scenario_name, self._overrides)
-            self.cfg = self.base_cfg
+            merged = deep_merge(self._overrides, config)
+            self.base_cfg = load_scenario_config(self.scenario_name, merged)  # raises before any change
+            self._overrides = merged
         self._sync_highway_config()
         super().configure(None)
 
