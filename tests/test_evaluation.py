@@ -115,3 +115,22 @@ def test_help_explains_every_subcommand(capsys) -> None:
             main([sub, "--help"])
         assert exc.value.code == 0
         assert "usage: av-mpc " + sub in capsys.readouterr().out
+
+
+def test_train_then_evaluate_the_saved_model_through_the_cli(tmp_path: Path, capsys) -> None:
+    """`av-mpc train` (a ~2k-step PPO run) saves a model that `--agent rl:PATH` evaluates."""
+    pytest.importorskip("stable_baselines3")
+    models = tmp_path / "models"
+    assert main(["train", "--algo", "ppo", "--scenario", "leader-braking", "--steps", "2048", "--out", str(models)]) == 0
+    model = models / "ppo-leader-braking-seed0.zip"
+    assert model.is_file() and f"rl:{model}" in capsys.readouterr().out
+    out = tmp_path / "run"
+    agent = f"rl:{model}"
+    assert main(["evaluate", "--scenario", "leader-braking", "--agent", agent, "--agent", "idm",
+                 "--episodes", "2", "--quiet", "--no-figures", "--out", str(out)]) == 0
+    rows = [r for r in _rows(out) if r["agent"] == agent]
+    assert len(rows) == 2
+    assert all(math.isfinite(float(r[m])) for r in rows for m in av_mpc_env.METRIC_NAMES)
+    safe = agent.replace("/", "_").replace(":", "_")
+    assert (out / "traces" / "leader-braking" / safe / "seed0.csv").is_file()
+    assert (out / "config" / f"agent-{safe}.yaml").is_file()

@@ -5,7 +5,8 @@ Layout of ``DIR``::
     experiment.yaml          the resolved experiment (what --resume checks against)
     config/                  resolved scenario and agent configs, one YAML each
     episodes.csv             one row per finished episode (appended and flushed as each ends)
-    traces/<scenario>/<agent>/seed<k>.csv   per-simulation-step traces (TRACE_FIELDS)
+    traces/<scenario>/<agent>/seed<k>.csv   per-simulation-step traces (TRACE_FIELDS); agent
+                             labels are made file-name safe (rl:models/a.zip -> rl_models_a.zip)
     errors.jsonl             episodes that raised, with the traceback
     summary.json, report.md, figures/       written by agents.evaluation.report
 
@@ -18,6 +19,7 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 import traceback
 from pathlib import Path
 from typing import Any, Iterable
@@ -29,6 +31,11 @@ from agents.evaluation.runner import COLUMNS, EpisodeResult, EpisodeTask
 from av_mpc_env.metrics import TRACE_FIELDS
 
 _INT_COLUMNS = {"seed", "randomized", "decision_steps"}
+
+
+def safe_name(name: str) -> str:
+    """A file-name-safe form of an agent label (``rl:models/ppo.zip`` -> ``rl_models_ppo.zip``)."""
+    return re.sub(r"[^A-Za-z0-9._-]+", "_", name)
 
 
 def _fmt(value: Any) -> str:
@@ -62,7 +69,7 @@ class ResultsDir:
         self.path.mkdir(parents=True, exist_ok=True)
         exp_file.write_text(yaml.safe_dump(experiment, sort_keys=False), encoding="utf-8")
         for name, cfg in configs.items():
-            target = self.path / "config" / f"{name}.yaml"
+            target = self.path / "config" / f"{safe_name(name)}.yaml"
             target.parent.mkdir(parents=True, exist_ok=True)
             target.write_text(yaml.safe_dump(cfg, sort_keys=False), encoding="utf-8")
 
@@ -128,7 +135,7 @@ class ResultsDir:
         return out
 
     def trace_path(self, scenario: str, agent: str, seed: int) -> Path:
-        return self.path / "traces" / scenario / agent / f"seed{seed}.csv"
+        return self.path / "traces" / scenario / safe_name(agent) / f"seed{seed}.csv"
 
     def read_trace(self, scenario: str, agent: str, seed: int) -> dict[str, np.ndarray] | None:
         path = self.trace_path(scenario, agent, seed)
