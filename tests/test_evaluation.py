@@ -10,6 +10,7 @@ import pytest
 
 import av_mpc_env
 from agents.evaluation.cli import main
+from agents.evaluation.results import safe_name
 from agents.evaluation.runner import COLUMNS, TIMING_COLUMNS
 
 FAST = ["--scenario", "leader-braking", "--scenario", "rear-approach", "--agent", "idm-follower", "--agent", "idm",
@@ -131,6 +132,7 @@ def test_train_then_evaluate_the_saved_model_through_the_cli(tmp_path: Path, cap
     rows = [r for r in _rows(out) if r["agent"] == agent]
     assert len(rows) == 2
     assert all(math.isfinite(float(r[m])) for r in rows for m in av_mpc_env.METRIC_NAMES)
-    safe = agent.replace("/", "_").replace(":", "_")
+    safe = safe_name(agent)
+    assert "/" not in safe and ":" not in safe
     assert (out / "traces" / "leader-braking" / safe / "seed0.csv").is_file()
     assert (out / "config" / f"agent-{safe}.yaml").is_file()
