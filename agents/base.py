@@ -101,6 +101,16 @@ def make_agent(name: str, config: dict[str, Any] | None = None) -> Agent:
     return agent
 
 
+def action_scale_for(action_space: gym.Space, info: dict[str, Any]):
+    """The :class:`~av_mpc_env.ActionScale` of a reset ``info``, checked against the space."""
+    from av_mpc_env.action_scale import ActionScale  # noqa: PLC0415
+
+    scale = ActionScale.from_info(info)
+    if tuple(action_space.shape) != scale.shape:
+        raise ValueError(f"action space {action_space} does not match the action scale {scale}")
+    return scale
+
+
 def _entry(name: str) -> AgentEntry:
     if name not in _REGISTRY:
         raise ValueError(

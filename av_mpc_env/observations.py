@@ -20,7 +20,7 @@ import numpy as np
 from gymnasium import spaces
 from highway_env.envs.common.observation import ObservationType
 
-from av_mpc_env.scene import EGO_FIELDS, LANE_FIELDS, STOP_LINE_FIELDS, TASK_FIELDS, VEHICLE_FIELDS
+from av_mpc_env.scene import EGO_FIELDS, VEHICLE_FIELDS
 
 if TYPE_CHECKING:
     from av_mpc_env.scenarios.base import ScenarioEnv

@@ -45,14 +45,13 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from av_mpc_env.action_scale import ActionScale
-from av_mpc_env.scene import VEH, SceneView
-
 from agents.am_mpc.config import AMConfig, load_am_config
 from agents.am_mpc.model import Instance, MotionModel, Obstacles
 from agents.am_mpc.mpc import RecedingHorizonMPC
 from agents.am_mpc.sysid import ActuatorFit, identify_actuator
 from agents.lateral import steering_for_yaw_rate
+from av_mpc_env.action_scale import ActionScale
+from av_mpc_env.scene import VEH, SceneView
 
 
 class AMAgent:

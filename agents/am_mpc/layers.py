@@ -40,7 +40,6 @@ import scipy.sparse as sp
 from agents.am_mpc.fast import SolveResult, make_solver
 from agents.am_mpc.model import Instance, MotionModel, Obstacles, Plan, reference_x_final
 
-
 #: Stand-in for "no stop line" (a row that never binds, finite so the QP data stay finite) [m].
 FAR_M = 1.0e4
 

@@ -30,12 +30,11 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from agents.am_mpc.config import SysIdConfig
+from agents.lateral import lane_keeping_steering
 from av_mpc_env.action_scale import ActionScale
 from av_mpc_env.config import deep_merge
 from av_mpc_env.scene import SceneView
-
-from agents.am_mpc.config import SysIdConfig
-from agents.lateral import lane_keeping_steering
 
 
 @dataclass(frozen=True)

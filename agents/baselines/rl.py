@@ -147,31 +147,30 @@ class SACTrainConfig:
 
 
 @dataclass(frozen=True)
-class PPOAgentConfig:
-    """``configs/agents/ppo.yaml``: where the evaluation finds models, and how to train one."""
+class _ModelAgentConfig:
+    """Fields shared by ``configs/agents/ppo.yaml`` and ``sac.yaml``."""
 
     model_dir: str = spec("models", doc="relative: to the working directory, else the project root")
     seed: int = spec(0, lo=0, doc="training seed of the model to load")
     device: str = spec("cpu", choices=("cpu", "auto", "cuda"))
     env: Any = spec(None, doc="training env config overrides (mapping), e.g. reward weights")
-    train: PPOTrainConfig = field(default_factory=PPOTrainConfig)
 
     def validate(self, where: str) -> None:
         _check_env_overrides(self.env, where)
 
 
 @dataclass(frozen=True)
-class SACAgentConfig:
+class PPOAgentConfig(_ModelAgentConfig):
+    """``configs/agents/ppo.yaml``: where the evaluation finds models, and how to train one."""
+
+    train: PPOTrainConfig = field(default_factory=PPOTrainConfig)
+
+
+@dataclass(frozen=True)
+class SACAgentConfig(_ModelAgentConfig):
     """``configs/agents/sac.yaml``: where the evaluation finds models, and how to train one."""
 
-    model_dir: str = spec("models", doc="relative: to the working directory, else the project root")
-    seed: int = spec(0, lo=0, doc="training seed of the model to load")
-    device: str = spec("cpu", choices=("cpu", "auto", "cuda"))
-    env: Any = spec(None, doc="training env config overrides (mapping), e.g. reward weights")
     train: SACTrainConfig = field(default_factory=SACTrainConfig)
-
-    def validate(self, where: str) -> None:
-        _check_env_overrides(self.env, where)
 
 
 @dataclass(frozen=True)

@@ -30,6 +30,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from agents.base import action_scale_for
 from agents.speed_shaping.actuation import (
     StepTimer,
     lag_compensated_command,
@@ -81,9 +82,7 @@ class SpeedShapingAgent:
 
     def reset(self, observation_space: gym.Space, action_space: gym.Space, info: dict) -> None:
         """Read the action scale and decision period from the reset ``info``; clear the stats."""
-        self.scale = ActionScale.from_info(info)
-        if tuple(action_space.shape) != self.scale.shape:
-            raise ValueError(f"action space {action_space} does not match the action scale {self.scale}")
+        self.scale = action_scale_for(action_space, info)
         self.dt = float(info.get("dt_s", 0.1))
         self._reset_counters()
 

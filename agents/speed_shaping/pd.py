@@ -20,6 +20,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from agents.base import action_scale_for
 from agents.speed_shaping.actuation import StepTimer, lag_compensated_command, to_env_action
 from agents.speed_shaping.config import PDConfig, load_config
 from agents.speed_shaping.reference import build_reference, time_grid
@@ -44,9 +45,7 @@ class PDAgent:
         self.timer = StepTimer()
 
     def reset(self, observation_space: gym.Space, action_space: gym.Space, info: dict) -> None:
-        self.scale = ActionScale.from_info(info)
-        if tuple(action_space.shape) != self.scale.shape:
-            raise ValueError(f"action space {action_space} does not match the action scale {self.scale}")
+        self.scale = action_scale_for(action_space, info)
         self.dt = float(info.get("dt_s", 0.1))
         self._e_prev = None
         self.timer = StepTimer()

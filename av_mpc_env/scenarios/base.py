@@ -22,9 +22,9 @@ from typing import Any, ClassVar
 
 import numpy as np
 from highway_env.envs.common.abstract import AbstractEnv
+from highway_env.envs.common.observation import KinematicObservation
 from highway_env.road.lane import LineType, StraightLane
 from highway_env.road.road import Road, RoadNetwork
-from highway_env.envs.common.observation import KinematicObservation
 
 from av_mpc_env.actions import LongitudinalLateralAction
 from av_mpc_env.actuators import SteeringActuator, make_actuator
