@@ -8,8 +8,8 @@
 * :class:`BothObservation` - ``Dict(kinematics=..., scene=...)``, so one evaluation run can
   serve agents that need either.
 
-The env provides the physical state through :meth:`ScenarioEnv.scene_state`-like helpers; the
-observation types only arrange and scale it.
+The env provides the physical state (``vehicle``, ``nearby_vehicles()``, ``lane_of()``,
+``lanes_table()``, ``task_row()``, ``light_red``); the observation types only arrange and scale it.
 """
 
 from __future__ import annotations

@@ -61,7 +61,9 @@ def integrate_bicycle(vehicle: Vehicle, accel_mps2: float, steering_rad: float, 
 class LaggedVehicle(Vehicle):
     """A highway-env vehicle driven through actuator models.
 
-    :param actuator: longitudinal actuator (command -> realised acceleration).
+    :param actuator: longitudinal actuator (command -> realised acceleration). The default, for
+        highway-env utilities that rebuild vehicles from (road, position, heading, speed), is
+        ideal at 50 Hz; the scenarios always pass one built for their simulation period.
     :param steering: steering actuator, or ``None`` for ideal steering.
     :param lane_keeping: if set, the vehicle steers itself to this lane's centre each
         simulation step (highway-env's lateral controller) and ignores steering commands.

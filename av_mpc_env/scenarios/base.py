@@ -26,6 +26,7 @@ from highway_env.envs.common.observation import KinematicObservation
 from highway_env.road.lane import LineType, StraightLane
 from highway_env.road.road import Road, RoadNetwork
 
+from av_mpc_env.action_scale import ActionScale
 from av_mpc_env.actions import LongitudinalLateralAction
 from av_mpc_env.actuators import SteeringActuator, make_actuator
 from av_mpc_env.config import deep_merge, from_dict, to_dict
@@ -132,7 +133,8 @@ class ScenarioEnv(AbstractEnv):
         self.action_space = self.action_type.space()
 
     @property
-    def action_scale(self):
+    def action_scale(self) -> ActionScale:
+        """Normalized action <-> physical command of this env (also in reset ``info``)."""
         return self.action_type.scale
 
     # ------------------------------------------------------------------ episode set-up
