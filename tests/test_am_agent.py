@@ -89,3 +89,90 @@ def test_short_episode_in_the_env():
     action = agent.act(bad)
     assert env.action_space.contains(action)
     assert agent.stats()["fallbacks"] >= 1
+
+
+class _FailOnce:
+    """Wraps a ``clarabel.DefaultSolver``: the next solve reports InsufficientProgress."""
+
+    def __init__(self, real):
+        self.real, self.failed = real, False
+
+    def update(self, **kw):
+        self.real.update(**kw)
+
+    def solve(self):
+        from types import SimpleNamespace
+
+        sol = self.real.solve()
+        if self.failed:
+            return sol
+        self.failed = True
+        return SimpleNamespace(status="InsufficientProgress", x=sol.x, obj_val=sol.obj_val, iterations=sol.iterations)
+
+
+@pytest.mark.parametrize("layer", ["angular", "velocity"])
+def test_failed_update_solve_is_retried_on_a_rebuilt_solver(layer):
+    from agents.am_mpc.instances import lane_change_instance
+
+    model = MotionModel(load_am_config({"actuator": {"model": "first_order"}}))
+    mpc = RecedingHorizonMPC(model)
+    inst = lane_change_instance(model)
+    _, source = mpc.plan(inst)  # builds the persistent solvers
+    assert source == "solved"
+    reference, _ = RecedingHorizonMPC(model).solver.solve(inst, mpc.initial_guess(inst, 1))
+    fast = getattr(mpc.solver, layer).solver
+    fast._solver = _FailOnce(fast._solver)
+    plan, source = mpc.plan(inst)
+    assert source == "solved" and mpc.last_info.ok
+    assert fast.retries == 1 and fast.retry_successes == 1
+    assert not isinstance(fast._solver, _FailOnce)  # rebuilt
+    assert mpc.last_info.solver_retries == 1 and mpc.counts["solver_retries"] == 1
+    assert mpc.counts["fallbacks"] == 0 and mpc.counts["solver_failures"] == 0
+    np.testing.assert_allclose(plan.v_c, reference.v_c, atol=1e-5)
+    np.testing.assert_allclose(plan.theta_dd, reference.theta_dd, atol=1e-5)
+
+
+def _fail_on_call(layer, call: int):
+    """Make ``layer.solve`` report a failure on its ``call``-th invocation (1-based)."""
+    from agents.am_mpc.layers import LayerResult
+
+    real, calls = layer.solve, [0]
+
+    def solve(*args, **kw):
+        calls[0] += 1
+        if calls[0] == call:
+            return LayerResult(False, "InsufficientProgress", np.inf, None, None, 0)
+        return real(*args, **kw)
+
+    layer.solve = solve
+
+
+@pytest.mark.parametrize("method, layer", [("am", "angular"), ("am", "velocity"), ("joint", "layer")])
+def test_failure_after_the_first_iteration_keeps_the_last_iterate(method, layer):
+    from agents.am_mpc.instances import lane_change_instance
+
+    base = {"actuator": {"model": "first_order"}, "method": method}
+    one = MotionModel(load_am_config({**base, "iteration": {"max_iterations": 1}}))
+    model = MotionModel(load_am_config(base))
+    inst = lane_change_instance(model)
+    guess = model.lane_following_plan(inst)
+    first, first_info = RecedingHorizonMPC(one).solver.solve(inst, guess)
+    assert first_info.ok and first_info.iterations == 1
+    _, full_info = RecedingHorizonMPC(model).solver.solve(inst, guess)
+    assert full_info.iterations >= 2  # the instance needs a second iteration
+    mpc = RecedingHorizonMPC(model)
+    _fail_on_call(getattr(mpc.solver, layer), 2)
+    plan, source = mpc.plan(inst)
+    assert source == "solved"
+    info = mpc.last_info
+    assert info.ok and info.early_stop and info.iterations == 1 and "early stop" in info.status
+    assert info.cost == pytest.approx(first_info.cost)
+    np.testing.assert_allclose(plan.v_c, first.v_c, atol=1e-9)
+    np.testing.assert_allclose(plan.theta_dd, first.theta_dd, atol=1e-9)
+    assert mpc.counts["early_stops_on_failure"] == 1
+    assert mpc.counts["fallbacks"] == 0 and mpc.counts["solver_failures"] == 0
+    # a failure in the first iteration still fails the solve (-> fallback)
+    mpc = RecedingHorizonMPC(model)
+    _fail_on_call(getattr(mpc.solver, layer), 1)
+    _, source = mpc.plan(inst)
+    assert source == "fallback_braking" and mpc.counts["early_stops_on_failure"] == 0

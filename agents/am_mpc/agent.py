@@ -288,6 +288,8 @@ class AMAgent:
             "fallbacks": float(c.get("fallbacks", 0)),
             "fallback_shifted": float(c.get("fallback_shifted", 0)),
             "fallback_braking": float(c.get("fallback_braking", 0)),
+            "solver_retries": float(c.get("solver_retries", 0)),
+            "early_stops_on_failure": float(c.get("early_stops_on_failure", 0)),
             "step_time_ms_mean": float(ms.mean()) if len(ms) else 0.0,
             "step_time_ms_median": float(np.median(ms)) if len(ms) else 0.0,
             "step_time_ms_p95": float(np.percentile(ms, 95)) if len(ms) else 0.0,

@@ -14,6 +14,10 @@ fixed), pushes the new numbers into one persistent ``clarabel.DefaultSolver`` wi
 ``presolve_enable = False``) and reads the variables out of the solution vector by their
 column offsets. The result is identical to ``problem.solve(solver=cp.CLARABEL)``; the tests
 compare the two paths.
+
+Robustness: an updated solver keeps the equilibration of the first problem it was built for,
+so a solve that fails after an update is retried once on a solver rebuilt from the current
+data (counted in ``PersistentClarabel.retries``; see :meth:`PersistentClarabel.solve`).
 """
 
 from __future__ import annotations
@@ -34,13 +38,18 @@ ACCEPTED = ("Solved", "AlmostSolved")
 
 @dataclass
 class SolveResult:
-    """Outcome of one QP solve: ``ok`` and the variable values (by variable name)."""
+    """Outcome of one QP solve: ``ok`` and the variable values (by variable name).
+
+    ``retried``: the first attempt failed and this is the result of the retry with a rebuilt
+    solver (:meth:`PersistentClarabel.solve`).
+    """
 
     ok: bool
     status: str
     objective: float
     values: dict[str, np.ndarray]
     iterations: int
+    retried: bool = False
 
 
 def clarabel_settings(max_iter: int) -> clarabel.DefaultSettings:
@@ -108,6 +117,9 @@ class PersistentClarabel:
         self._R_P = sp.csr_matrix(R_P[P_ord.data.astype(np.int64)])
         self._solver: clarabel.DefaultSolver | None = None
         self._p_data: np.ndarray | None = None
+        #: solves retried with a rebuilt solver after a failure, and how many of those succeeded
+        self.retries = 0
+        self.retry_successes = 0
         #: parameter values by parameter id, set by the caller (unvalidated, float arrays of
         #: the parameter's shape); a parameter missing here is read from its ``.value``.
         self.values: dict[int, np.ndarray] = {}
@@ -130,8 +142,34 @@ class PersistentClarabel:
         return self._R_P @ p, np.asarray(qd[: self._n], float), float(qd[self._n]), self._R_Adata @ p, b
 
     def solve(self) -> SolveResult:
-        """Solve for the parameters' current ``.value``s."""
+        """Solve for the parameters' current ``.value``s.
+
+        Retry on failure: ``DefaultSolver.update`` keeps the data equilibration (scaling) the
+        solver computed for the first problem it saw, so after a long run an instance can end
+        in e.g. ``InsufficientProgress`` that a freshly built solver solves cleanly. When a
+        solve through an *updated* solver is not accepted (status not in :data:`ACCEPTED`,
+        a non-finite solution, or an exception), the solver is rebuilt from the current data
+        (new equilibration) and the solve is retried once. ``retries`` counts these retries,
+        ``retry_successes`` those that then succeeded; the returned ``iterations`` include
+        both attempts and ``SolveResult.retried`` is set. A failure of a freshly built solver
+        is not retried (it would see the same data and scaling).
+        """
         P_data, q, d, A_data, b = self._data()
+        fresh = self._solver is None
+        result = self._attempt(P_data, q, d, A_data, b)
+        if result.ok or fresh:
+            return result
+        self.retries += 1
+        self._solver = None  # rebuild: new equilibration for the current data
+        retry = self._attempt(P_data, q, d, A_data, b)
+        retry.iterations += result.iterations
+        retry.retried = True
+        if retry.ok:
+            self.retry_successes += 1
+        return retry
+
+    def _attempt(self, P_data, q, d, A_data, b) -> SolveResult:
+        """One solve: build the solver if there is none, else update it in place."""
         try:
             if self._solver is None:
                 P = self._P_pattern.copy()

@@ -121,8 +121,8 @@ class JointLayer(_Layer):
             self.set(self.past, self.model.applied_commands(last.v_c, inst.past_commands)[:d])
         r = self.solver.solve()
         if not r.ok:
-            return LayerResult(False, r.status, np.inf, None, None, r.iterations)
-        return LayerResult(True, r.status, r.objective, r.values["v_c"], r.values["theta_dd"], r.iterations)
+            return LayerResult(False, r.status, np.inf, None, None, r.iterations, r.retried)
+        return LayerResult(True, r.status, r.objective, r.values["v_c"], r.values["theta_dd"], r.iterations, r.retried)
 
 
 @dataclass
@@ -132,6 +132,9 @@ class SolveInfo:
     :param iterations: outer iterations (AM: angular + velocity pair; joint: one SCP step).
     :param qp_solves: number of QPs solved; :param qp_iterations: total Clarabel iterations.
     :param cost: final J on the true model; :param costs: J after every layer / step.
+    :param solver_retries: QPs re-solved on a rebuilt Clarabel solver after a failed attempt.
+    :param early_stop: a QP failed after at least one completed iteration and the solve
+        returned the last completed iterate instead of failing (``ok`` stays true).
     """
 
     ok: bool
@@ -142,6 +145,8 @@ class SolveInfo:
     cost: float = float("inf")
     costs: list[float] = field(default_factory=list)
     solve_time_s: float = 0.0
+    solver_retries: int = 0
+    early_stop: bool = False
 
 
 def collision_free(inst: Instance, plan: Plan) -> bool:
@@ -159,7 +164,12 @@ def converged(previous: float, current: float, epsilon: float) -> bool:
 
 
 class JointSCP:
-    """Sequential convex programming on the joint QP to the same tolerance as AM."""
+    """Sequential convex programming on the joint QP to the same tolerance as AM.
+
+    As in :class:`agents.am_mpc.mpc.AlternatingMinimization`, a QP failure after at least one
+    completed step stops early with the last completed iterate (``SolveInfo.early_stop``); a
+    failure of the first step fails the solve.
+    """
 
     def __init__(self, model: MotionModel) -> None:
         self.model = model
@@ -176,8 +186,13 @@ class JointSCP:
             r = self.layer.solve(local, plan, it.heading_trust_rad, it.velocity_trust_mps)
             info.qp_solves += 1
             info.qp_iterations += r.qp_iterations
+            info.solver_retries += int(r.retried)
             if not r.ok:
-                info.ok, info.status = False, f"joint: {r.status}"
+                # after a completed step keep it (``plan`` is still that iterate)
+                if info.iterations >= 1:
+                    info.early_stop, info.status = True, f"early stop after {info.iterations}: joint: {r.status}"
+                else:
+                    info.ok, info.status = False, f"joint: {r.status}"
                 break
             plan = self.model.rollout(local, r.v_c, r.theta_dd)
             info.iterations += 1

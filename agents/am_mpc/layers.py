@@ -115,7 +115,11 @@ class QuadraticCost:
 
 @dataclass
 class LayerResult:
-    """A layer's solution: the new controls, its QP objective and solver info."""
+    """A layer's solution: the new controls, its QP objective and solver info.
+
+    ``retried``: the QP was re-solved on a rebuilt Clarabel solver after a failed first
+    attempt (:meth:`agents.am_mpc.fast.PersistentClarabel.solve`).
+    """
 
     ok: bool
     status: str
@@ -123,6 +127,7 @@ class LayerResult:
     v_c: np.ndarray | None
     theta_dd: np.ndarray | None
     qp_iterations: int
+    retried: bool = False
 
 
 class _Layer:
@@ -304,8 +309,8 @@ class AngularLayer(_Layer):
         self.set(self.trust, trust_rad)
         r: SolveResult = self.solver.solve()
         if not r.ok:
-            return LayerResult(False, r.status, np.inf, None, None, r.iterations)
-        return LayerResult(True, r.status, r.objective, last.v_c.copy(), r.values["theta_dd"], r.iterations)
+            return LayerResult(False, r.status, np.inf, None, None, r.iterations, r.retried)
+        return LayerResult(True, r.status, r.objective, last.v_c.copy(), r.values["theta_dd"], r.iterations, r.retried)
 
 
 class VelocityLayer(_Layer):
@@ -372,5 +377,5 @@ class VelocityLayer(_Layer):
             self.set(self.past, self.model.applied_commands(last.v_c, inst.past_commands)[:d])
         r: SolveResult = self.solver.solve()
         if not r.ok:
-            return LayerResult(False, r.status, np.inf, None, None, r.iterations)
-        return LayerResult(True, r.status, r.objective, r.values["v_c"], last.theta_dd.copy(), r.iterations)
+            return LayerResult(False, r.status, np.inf, None, None, r.iterations, r.retried)
+        return LayerResult(True, r.status, r.objective, r.values["v_c"], last.theta_dd.copy(), r.iterations, r.retried)

@@ -61,19 +61,23 @@ class AlternatingMinimization:
         info = SolveInfo(ok=True, status="solved", costs=[j0])
         j_theta_prev = j_v_prev = j0
         for _ in range(it.max_iterations):
+            accepted = plan  # the last accepted iterate (a velocity-layer plan after iteration 1)
             ra = self.angular.solve(local, plan, it.heading_trust_rad)
             info.qp_solves += 1
             info.qp_iterations += ra.qp_iterations
+            info.solver_retries += int(ra.retried)
             if not ra.ok:
-                info.ok, info.status = False, f"angular: {ra.status}"
+                _layer_failed(info, f"angular: {ra.status}")
                 break
             plan = m.rollout(local, plan.v_c, ra.theta_dd)
             j_theta = total_cost(m, local, plan)
             rv = self.velocity.solve(local, plan)
             info.qp_solves += 1
             info.qp_iterations += rv.qp_iterations
+            info.solver_retries += int(rv.retried)
             if not rv.ok:
-                info.ok, info.status = False, f"velocity: {rv.status}"
+                _layer_failed(info, f"velocity: {rv.status}")
+                plan = accepted  # not the half-done angular iterate
                 break
             # Project the yaw rate onto |theta_d| <= kappa v of the *new* speeds (a no-op when
             # they already hold): the next angular layer's trust region is centred on this plan.
@@ -91,6 +95,16 @@ class AlternatingMinimization:
         return m.rollout(inst, plan.v_c, plan.theta_dd), info
 
 
+def _layer_failed(info: SolveInfo, status: str) -> None:
+    """A layer (or joint SCP step) failed: the solve fails if no iteration has completed yet;
+    after at least one completed iteration it stops early and keeps that iterate (``ok`` stays
+    true, ``early_stop`` is set, the status names the failure)."""
+    if info.iterations >= 1:
+        info.early_stop, info.status = True, f"early stop after {info.iterations}: {status}"
+    else:
+        info.ok, info.status = False, status
+
+
 def make_solver(model: MotionModel) -> AlternatingMinimization | JointSCP:
     """The solver named by ``config.method`` (``am`` or ``joint``)."""
     return JointSCP(model) if model.config.method == "joint" else AlternatingMinimization(model)
@@ -105,7 +119,8 @@ class RecedingHorizonMPC:
         self.previous: Plan | None = None
         self.previous_age = 0  # decision steps since ``previous`` was planned
         self.counts = {"solves": 0, "iterations": 0, "solver_failures": 0, "fallbacks": 0,
-                       "fallback_shifted": 0, "fallback_braking": 0}
+                       "fallback_shifted": 0, "fallback_braking": 0, "solver_retries": 0,
+                       "early_stops_on_failure": 0}
         self.last_info: SolveInfo | None = None
         self.last_guess: Plan | None = None
 
@@ -132,6 +147,8 @@ class RecedingHorizonMPC:
             plan, ok = None, False
         self.last_info = info
         self.counts["iterations"] += info.iterations
+        self.counts["solver_retries"] += info.solver_retries
+        self.counts["early_stops_on_failure"] += int(ok and info.early_stop)
         if ok:
             self.previous, self.previous_age = plan, 0
             return plan, "solved"
