@@ -278,11 +278,7 @@ class ScenarioEnv(AbstractEnv):
     def _record_step(self) -> None:
         ego = self.vehicle
         front_gap, front_close, rear_gap, rear_close = self.gaps()
-        overrun = 0.0
-        stop_x = math.nan
-        if self.cfg.stop_line.enabled and self.light_red:
-            stop_x = self.cfg.stop_line.x_m
-            overrun = max(0.0, float(ego.position[0]) + ego.LENGTH / 2 - stop_x)
+        stop_x = self.cfg.stop_line.x_m if self.cfg.stop_line.enabled and self.light_red else math.nan
         self.recorder.record(
             StepSample(
                 x_m=float(ego.position[0]),
@@ -294,7 +290,7 @@ class ScenarioEnv(AbstractEnv):
                 front_closing_mps=front_close,
                 rear_gap_m=rear_gap,
                 rear_closing_mps=rear_close,
-                stop_line_overrun_m=overrun,
+                stop_line_overrun_m=self.stop_line_overrun_m,
             ),
             collision=bool(ego.crashed),
             stop_line_x_m=stop_x,
@@ -312,6 +308,15 @@ class ScenarioEnv(AbstractEnv):
         if not s.enabled or not s.red:
             return False
         return s.green_after_s is None or self.time_s < s.green_after_s - 1e-9
+
+    @property
+    def stop_line_overrun_m(self) -> float:
+        """How far the ego's front bumper is past the stop line while it is red [m], else 0."""
+        s = self.cfg.stop_line
+        if not (s.enabled and self.light_red):
+            return 0.0
+        ego = self.vehicle
+        return max(0.0, float(ego.position[0]) + ego.LENGTH / 2 - s.x_m)
 
     @property
     def target_lane(self) -> int:
@@ -388,15 +393,12 @@ class ScenarioEnv(AbstractEnv):
         a = self.recorder.last("accel_mps2")
         j = self.recorder.last("jerk_mps3")
         desired = self.task_row()[2]
-        overrun = 0.0
-        if c.stop_line.enabled and self.light_red:
-            overrun = max(0.0, float(self.vehicle.position[0]) + self.vehicle.LENGTH / 2 - c.stop_line.x_m)
         return {
             "speed": min(self.vehicle.speed / max(desired, 1e-6), 1.0),
             "collision": float(self.vehicle.crashed),
             "comfort": band_distance(a, c.metrics.comfort_accel_mps2),
             "jerk": band_distance(j, c.metrics.comfort_jerk_mps3),
-            "overrun": overrun,
+            "overrun": self.stop_line_overrun_m,
             "offroad": float(self.off_road),
             "lane": float(abs(self.lane_of(self.vehicle.position[1]) - self.target_lane)),
         }
