@@ -1,15 +1,21 @@
 """Evaluation throughput: episodes/s of the default experiment's controllers with 1 and 2
 workers (process pool), measured in the same run.
 
-    python benchmarks/eval_throughput.py [--episodes 6] [--experiment paper-cut-in]
+    python benchmarks/eval_throughput.py [--episodes 10] [--experiment paper-cut-in]
 
 Uses the experiment's agents on its scenarios with ``--episodes`` seeds of the randomized
 variant (so that there is enough work to share), no traces, no figures. Wall time includes
 the process pool start-up (spawn + imports), as a user would see it.
 
-The same run also measures the machine's own ceiling: a pure-Python CPU loop run twice in one
-process vs once in each of two processes. On a shared or hyper-threaded machine that ceiling
-is below 2x, and no executor can beat it.
+What limits the speed-up besides the runner, measured in the same run:
+
+* **contention**: the mean wall time of one episode while two run at once, over its time
+  alone. On a VM whose two vCPUs share caches, memory bandwidth or host cores, an episode
+  runs slower next to another one; ``2 / contention`` is then the best any executor can do
+  with this workload (the *workload ceiling*), and ``speed-up / workload ceiling`` is the
+  runner's own efficiency (start-up, scheduling, result transfer, load imbalance).
+* **machine ceiling**: a pure-Python CPU loop run twice in one process vs once in each of two
+  (already started) processes — the same ratio for a workload with no memory traffic.
 """
 
 from __future__ import annotations
@@ -19,13 +25,15 @@ import multiprocessing as mp
 import time
 
 from agents.evaluation.experiment import load_experiment, with_overrides
-from agents.evaluation.runner import run_tasks, tasks_of
+from agents.evaluation.runner import EpisodeTask, run_tasks, tasks_of
 
 
-def episodes_per_second(tasks, workers: int) -> float:
+def timed_run(tasks: list[EpisodeTask], workers: int) -> tuple[float, float]:
+    """(episodes/s, summed per-episode wall time [s]) with ``workers`` workers."""
     t0 = time.perf_counter()
-    n = sum(1 for _ in run_tasks(tasks, "process" if workers > 1 else "sequential", workers))
-    return n / (time.perf_counter() - t0)
+    results = list(run_tasks(tasks, "process" if workers > 1 else "sequential", workers))
+    wall = time.perf_counter() - t0
+    return len(results) / wall, sum(r.wall_time_s for r in results)
 
 
 def _burn(n: int) -> float:
@@ -43,6 +51,7 @@ def cpu_ceiling(n: int = 20_000_000) -> float:
     _burn(n)
     sequential = time.perf_counter() - t0
     with mp.get_context("spawn").Pool(2) as pool:
+        pool.map(_burn, [1, 1])  # wait for both workers to start (spawn + imports), untimed
         t0 = time.perf_counter()
         pool.map(_burn, [n, n])
         parallel = time.perf_counter() - t0
@@ -52,16 +61,21 @@ def cpu_ceiling(n: int = 20_000_000) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--experiment", default="paper-cut-in")
-    parser.add_argument("--episodes", type=int, default=6, help="seeds per agent")
+    parser.add_argument("--episodes", type=int, default=10, help="seeds per agent")
     args = parser.parse_args()
     exp = with_overrides(load_experiment(args.experiment), episodes=args.episodes, randomized=True)
     tasks = tasks_of(exp, trace_seeds=())
     print(f"{len(tasks)} episodes ({len(exp.agents)} agents x {args.episodes} seeds of {', '.join(exp.scenarios)})")
-    one = episodes_per_second(tasks, 1)
-    two = episodes_per_second(tasks, 2)
+    one, busy_one = timed_run(tasks, 1)
+    two, busy_two = timed_run(tasks, 2)
+    speed_up = two / one
+    contention = busy_two / busy_one
+    workload_ceiling = 2.0 / contention
     print(f"1 worker : {one:.2f} episodes/s")
     print(f"2 workers: {two:.2f} episodes/s")
-    print(f"speed-up : {two / one:.2f}x (target >= 1.7x on 2 cores)")
+    print(f"speed-up : {speed_up:.2f}x (target >= 1.7x on 2 cores)")
+    print(f"contention: an episode takes {contention:.2f}x as long while two run at once")
+    print(f"workload ceiling (2 / contention): {workload_ceiling:.2f}x; runner efficiency {speed_up / workload_ceiling:.0%}")
     print(f"machine ceiling (pure CPU loop, 2 processes vs 1): {cpu_ceiling():.2f}x")
 
 

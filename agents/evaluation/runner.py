@@ -58,6 +58,9 @@ class EpisodeResult:
     row: dict[str, Any]
     trace: dict[str, np.ndarray] | None
     agent_stats: dict[str, float]
+    #: wall time of the whole episode (agent and env construction included) [s]; not a CSV
+    #: column (it depends on machine load), used by ``benchmarks/eval_throughput.py``
+    wall_time_s: float = 0.0
 
 
 def tasks_of(exp: Experiment, trace_seeds: Iterable[int] | None = None, all_traces: bool = False) -> list[EpisodeTask]:
@@ -74,6 +77,7 @@ def tasks_of(exp: Experiment, trace_seeds: Iterable[int] | None = None, all_trac
 
 def run_episode(task: EpisodeTask) -> EpisodeResult:
     """Run one episode of ``task.agent`` on ``task.scenario`` with ``task.seed``."""
+    start = time.perf_counter()
     agent = make_agent(task.agent.agent, task.agent.config)
     obs_type = getattr(agent, "observation", "scene")
     config = deep_merge(task.env_config, {"observation": {"type": obs_type}, "metrics": {"trace": task.keep_trace}})
@@ -110,7 +114,7 @@ def run_episode(task: EpisodeTask) -> EpisodeResult:
         "solver_failures": float(stats.get("solver_failures", 0.0)),
         "fallbacks": float(stats.get("fallbacks", 0.0)),
     }
-    return EpisodeResult(task, row, info.get("episode_trace"), stats)
+    return EpisodeResult(task, row, info.get("episode_trace"), stats, time.perf_counter() - start)
 
 
 def run_tasks(
