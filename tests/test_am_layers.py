@@ -122,6 +122,28 @@ def test_am_converges_and_respects_the_ellipse(model):
         assert (abs(plan.y[-1] - inst.y_target) < 0.5) == reach
 
 
+@pytest.mark.parametrize("rear_gap_m", [40.0, 80.0])
+def test_step_convergence_stops_at_the_fixed_point_without_a_confirming_iteration(rear_gap_m):
+    """``convergence: step`` ends as soon as the latest angular and velocity steps both change
+    J by < epsilon; ``lagged`` needs one more iteration to see it. Same plan cost (within eps)."""
+    base = {"actuator": {"model": "first_order", "tau_s": 0.5}}
+    solved = {}
+    for rule in ("step", "lagged"):
+        m = MotionModel(load_am_config({**base, "iteration": {"convergence": rule}}))
+        inst = lane_change_instance(m, rear_gap_m=rear_gap_m)
+        solved[rule] = AlternatingMinimization(m).solve(inst, m.lane_following_plan(inst))[1]
+    step, lagged = solved["step"], solved["lagged"]
+    assert step.ok and lagged.ok
+    assert lagged.iterations < m.config.iteration.max_iterations  # lagged converged too
+    assert step.qp_solves < lagged.qp_solves
+    eps = m.config.iteration.epsilon
+    assert abs(step.cost - lagged.cost) <= eps * abs(lagged.cost)
+    # stopped at a fixed point: the last velocity step changed J by < eps (the angular step
+    # after it, when the solve ends there, is not recorded: its plan is not kept)
+    c = step.costs
+    assert abs(c[-1] - c[-2]) <= eps * abs(c[-2])
+
+
 def test_joint_scp_solves_the_same_problem(model):
     joint = JointSCP(model)
     inst = following_instance(model)

@@ -105,6 +105,12 @@ class IterationConfig:
 
     max_iterations: int = spec(6, lo=1, hi=100)
     epsilon: float = spec(1.0e-3, lo=0.0, lo_open=True, doc="relative cost change to stop")
+    convergence: str = spec(
+        "step",
+        choices=("step", "lagged"),
+        doc="AM stop test: step = the latest angular and velocity steps each changed J by < "
+        "epsilon (the joint SCP's test); lagged = each layer's J vs its value one iteration earlier",
+    )
     heading_trust_rad: float = spec(0.1, lo=0.0, hi=3.2, lo_open=True)
     velocity_trust_mps: float = spec(3.0, lo=0.0, hi=50.0, lo_open=True, doc="joint only")
     stop_when_collision_free: bool = spec(

@@ -12,11 +12,22 @@
    loop condition; off by default: it stops before the costs converge).
 
 [ours] "Layer cost" = the common objective J (:func:`agents.am_mpc.model.total_cost`) on the
-true model after that layer, with the true collision violation in place of the slack; the
-change is relative (:func:`agents.am_mpc.joint.converged`), compared with the same layer's
-cost one iteration earlier (the initial guess's cost for the first iteration). The final plan
-is the last velocity-layer iterate: the velocity layer uses the exact model, so its positions
-satisfy the (conservative) CCP rows exactly where the slack is zero. [ours] After each velocity
+true model after that layer, with the true collision violation in place of the slack; changes
+are relative (:func:`agents.am_mpc.joint.converged`). Two readings of "both layer costs
+change by less than epsilon" (``iteration.convergence``):
+
+* ``step`` (default): the change a layer's own step makes to J — from the iterate it starts
+  at to the one it returns, the same test the joint SCP applies to its steps. Converged when
+  the latest angular step and the latest velocity step both changed J by less than epsilon,
+  i.e. the plan is a fixed point of both layers. Checked after every layer, so when an
+  angular step changes nothing after a velocity step that changed nothing, the solve stops
+  without re-running the velocity layer (its input would be the same plan).
+* ``lagged``: each layer's J against the same layer's J one iteration earlier (the initial
+  guess's cost in the first iteration). At a fixed point this needs one more full iteration
+  to confirm (two QPs) than ``step``; kept to reproduce earlier measurements.
+
+The final plan is the last velocity-layer iterate: the velocity layer uses the exact model, so
+its positions satisfy the (conservative) CCP rows exactly where the slack is zero. [ours] After each velocity
 layer the yaw-rate profile is projected onto the curvature bound of the new speeds
 (:meth:`MotionModel.repaired`, a no-op when it holds); without it a speed drop can leave the
 next angular layer's trust-region centre outside its feasible set.
@@ -60,6 +71,7 @@ class AlternatingMinimization:
         j0 = total_cost(m, local, plan)
         info = SolveInfo(ok=True, status="solved", costs=[j0])
         j_theta_prev = j_v_prev = j0
+        velocity_step_small = False  # the latest velocity step changed J by < epsilon
         for _ in range(it.max_iterations):
             accepted = plan  # the last accepted iterate (a velocity-layer plan after iteration 1)
             ra = self.angular.solve(local, plan, it.heading_trust_rad)
@@ -71,6 +83,10 @@ class AlternatingMinimization:
                 break
             plan = m.rollout(local, plan.v_c, ra.theta_dd)
             j_theta = total_cost(m, local, plan)
+            angular_step_small = converged(j_v_prev, j_theta, it.epsilon)
+            if it.convergence == "step" and velocity_step_small and angular_step_small:
+                plan = accepted  # a fixed point of both layers: keep the velocity iterate
+                break
             rv = self.velocity.solve(local, plan)
             info.qp_solves += 1
             info.qp_iterations += rv.qp_iterations
@@ -85,7 +101,11 @@ class AlternatingMinimization:
             j_v = total_cost(m, local, plan)
             info.iterations += 1
             info.costs += [j_theta, j_v]
-            done = converged(j_theta_prev, j_theta, it.epsilon) and converged(j_v_prev, j_v, it.epsilon)
+            velocity_step_small = converged(j_theta, j_v, it.epsilon)
+            if it.convergence == "step":
+                done = angular_step_small and velocity_step_small
+            else:
+                done = converged(j_theta_prev, j_theta, it.epsilon) and converged(j_v_prev, j_v, it.epsilon)
             done = done or (it.stop_when_collision_free and collision_free(local, plan))
             j_theta_prev, j_v_prev = j_theta, j_v
             if done:
