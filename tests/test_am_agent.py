@@ -128,8 +128,9 @@ def test_failed_update_solve_is_retried_on_a_rebuilt_solver(layer):
     assert not isinstance(fast._solver, _FailOnce)  # rebuilt
     assert mpc.last_info.solver_retries == 1 and mpc.counts["solver_retries"] == 1
     assert mpc.counts["fallbacks"] == 0 and mpc.counts["solver_failures"] == 0
-    np.testing.assert_allclose(plan.v_c, reference.v_c, atol=1e-5)
-    np.testing.assert_allclose(plan.theta_dd, reference.theta_dd, atol=1e-5)
+    # equal to solver accuracy (the rebuilt solver's equilibration differs from the updated one's)
+    np.testing.assert_allclose(plan.v_c, reference.v_c, atol=1e-4)
+    np.testing.assert_allclose(plan.theta_dd, reference.theta_dd, atol=1e-4)
 
 
 def _fail_on_call(layer, call: int):

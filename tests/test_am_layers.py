@@ -180,3 +180,25 @@ def test_dead_time_uses_the_issued_commands():
     v2 = alpha * v1 + (1 - alpha) * 14.0
     np.testing.assert_allclose(plan.v[1:3], [v1, v2], atol=1e-9)
     assert plan.v[-1] > 20.0  # and the free commands then accelerate towards 25 m/s
+
+
+@pytest.mark.parametrize("layer_cls", [AngularLayer, VelocityLayer, JointLayer])
+def test_compact_rows_give_the_same_optimum_with_fewer_rows(model, layer_cls):
+    """``obstacles.compact_rows``: one QP per obstacle count, without absent slots' rows."""
+    from agents.am_mpc.layers import ByObstacleCount
+
+    full_model = MotionModel(load_am_config({"actuator": {"model": "first_order", "tau_s": 0.5},
+                                             "obstacles": {"compact_rows": False}}))
+    inst = localize(lane_change_instance(model, rear_gap_m=40.0))
+    present = int(np.count_nonzero(inst.obstacles.present))
+    assert 1 <= present < model.config.obstacles.max_count
+    guess = model.lane_following_plan(inst)
+    args = {AngularLayer: (0.1,), VelocityLayer: (), JointLayer: (0.1, 3.0)}[layer_cls]
+    compact, full = ByObstacleCount(layer_cls, model), ByObstacleCount(layer_cls, full_model)
+    a, b = compact.solve(inst, guess, *args), full.solve(inst, guess, *args)
+    assert a.ok and b.ok
+    assert compact.last.M == present and full.last.M == model.config.obstacles.max_count
+    assert compact.solver._m < full.solver._m  # fewer constraint rows
+    np.testing.assert_allclose(a.objective, b.objective, rtol=1e-6, atol=1e-6)
+    for name in ("v_c", "theta_dd"):
+        np.testing.assert_allclose(getattr(a, name), getattr(b, name), atol=1e-4)

@@ -90,6 +90,11 @@ class ObstacleConfig:
     """Obstacle selection, prediction and collision ellipses [ours]."""
 
     max_count: int = spec(6, lo=0, hi=20, doc="fixed number of obstacle slots")
+    compact_rows: bool = spec(
+        True,
+        doc="one persistent QP per number of present obstacles, without the always-true rows "
+        "of absent slots (same optimum, smaller KKT system); false: one QP with max_count slots",
+    )
     range_m: float = spec(70.0, lo=0.0, lo_open=True, doc="[paper] perception range")
     prediction: str = spec("constant_velocity", choices=("constant_velocity", "constant_acceleration"))
     margin_long_m: float = spec(1.0, lo=0.0, hi=20.0)

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import cvxpy as cp
 import numpy as np
 
-from agents.am_mpc.layers import LayerResult, _Layer, localize
+from agents.am_mpc.layers import ByObstacleCount, LayerResult, _Layer, localize
 from agents.am_mpc.model import (
     Instance,
     MotionModel,
@@ -38,8 +38,8 @@ from agents.am_mpc.model import (
 class JointLayer(_Layer):
     """One SCP step over (v_c, theta_dd): a convex QP built once with Parameters (DPP)."""
 
-    def __init__(self, model: MotionModel) -> None:
-        super().__init__(model)
+    def __init__(self, model: MotionModel, slots: int | None = None) -> None:
+        super().__init__(model, slots)
         N, dt, lim, w = self.N, self.dt, model.limits, self.w
         d, alpha = model.delay_steps, model.alpha
         self.v0 = cp.Parameter(name="v0")
@@ -173,7 +173,7 @@ class JointSCP:
 
     def __init__(self, model: MotionModel) -> None:
         self.model = model
-        self.layer = JointLayer(model)
+        self.layer = ByObstacleCount(JointLayer, model)
 
     def solve(self, inst: Instance, guess: Plan) -> tuple[Plan, SolveInfo]:
         """Plan from ``guess`` (controls are re-simulated from ``inst``); plan in inst's frame."""

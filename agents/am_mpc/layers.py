@@ -21,7 +21,10 @@ Collision rows (both layers): for obstacle slot j and step i = 1..N, with
     g_j(p_hat) + grad . (p - p_hat) >= 1 - s[i]     <=>     gx x[i] + gy y[i] + s[i] >= rhs
 
 Absent slots get ``gx = gy = 0, rhs = -1`` — a row that always holds — so the problem
-structure never changes with the number of obstacles. The slack s[i] >= 0 is shared by all
+structure never changes with the number of obstacles. [ours] With ``obstacles.compact_rows``
+(default) :class:`ByObstacleCount` keeps one persistent layer per number of present
+obstacles (built on first use), each with only as many slots as needed: the same optimum
+without ~50 always-true rows per absent slot in the KKT system. The slack s[i] >= 0 is shared by all
 obstacles at step i (the paper's s_theta(t_i) / s_v(t_i)) and penalized with weight w (L1).
 Road edges (the paper's imaginary obstacles) are linear rows on y with their own slack
 [ours: soft with a large weight, so a warm start slightly across an edge cannot make the QP
@@ -32,6 +35,7 @@ x[i] <= x_stop + s_stop[i]; without one x_stop is set far away (:data:`FAR_M`).
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Callable, Generic, TypeVar
 
 import cvxpy as cp
 import numpy as np
@@ -69,6 +73,19 @@ def collision_rows(obs: Obstacles, x_hat: np.ndarray, y_hat: np.ndarray) -> tupl
     absent = ~obs.present
     gx[absent], gy[absent], rhs[absent] = 0.0, 0.0, -1.0
     return gx, gy, rhs
+
+
+def fit_slots(rows: tuple[np.ndarray, np.ndarray, np.ndarray], present: np.ndarray, slots: int):
+    """The rows (gx, gy, rhs) of the present obstacles first, padded with always-true rows
+    (0, 0, -1) to ``slots`` rows; each output is (slots, N)."""
+    keep = np.flatnonzero(present)
+    if len(keep) > slots:
+        raise ValueError(f"{len(keep)} present obstacles but the layer has {slots} slots")
+    pad = slots - len(keep)
+    out = []
+    for rows_i, fill in zip(rows, (0.0, 0.0, -1.0)):
+        out.append(np.vstack([rows_i[keep], np.full((pad, rows_i.shape[1]), fill)]))
+    return tuple(out)
 
 
 def difference_matrix(n: int) -> np.ndarray:
@@ -133,10 +150,12 @@ class LayerResult:
 class _Layer:
     """Parameters and rows shared by the layers (obstacles, road, goal, targets)."""
 
-    def __init__(self, model: MotionModel) -> None:
+    def __init__(self, model: MotionModel, slots: int | None = None) -> None:
         self.model = model
         cfg = model.config
-        self.N, self.M, self.dt = model.N, cfg.obstacles.max_count, model.dt
+        self.N, self.dt = model.N, model.dt
+        #: obstacle slots (rows per step) of this QP; default ``obstacles.max_count``
+        self.M = cfg.obstacles.max_count if slots is None else slots
         self.w = cfg.cost
         N, M = self.N, max(self.M, 1)
         self.gx = cp.Parameter((M, N), name="gx")
@@ -207,9 +226,9 @@ class _Layer:
         cost.form(vc, w.command_rate * Dc.T @ Dc)
 
     def _set_shared(self, inst: Instance, x_hat: np.ndarray, y_hat: np.ndarray) -> None:
-        gx, gy, rhs = collision_rows(inst.obstacles, x_hat, y_hat)
-        if self.M == 0:  # one dummy slot that always holds
-            gx, gy, rhs = np.zeros((1, self.N)), np.zeros((1, self.N)), -np.ones((1, self.N))
+        # present obstacles first; absent slots (and M = 0: one dummy slot) always hold
+        rows = collision_rows(inst.obstacles, x_hat, y_hat)
+        gx, gy, rhs = fit_slots(rows, inst.obstacles.present, max(self.M, 1))
         self.set(self.gx, gx)
         self.set(self.gy, gy)
         self.set(self.rhs, rhs)
@@ -241,6 +260,47 @@ class _Layer:
 # variable and a third row per entry.
 
 
+LayerT = TypeVar("LayerT", bound=_Layer)
+
+
+class ByObstacleCount(Generic[LayerT]):
+    """One persistent layer per number of present obstacles (``obstacles.compact_rows``).
+
+    ``solve(inst, ...)`` dispatches to the layer with ``max(1, present)`` slots, built on first
+    use (CVXPY compile and Clarabel set-up, ~0.05 s), and forwards the call. With
+    ``compact_rows: false`` there is one layer with ``max_count`` slots, as before.
+    ``last`` is the layer used by the latest solve (tests and benchmarks inspect its solver).
+    """
+
+    def __init__(self, build: Callable[[MotionModel, int], LayerT], model: MotionModel) -> None:
+        oc = model.config.obstacles
+        self.model = model
+        self.compact = oc.compact_rows
+        self.max_slots = oc.max_count
+        self._build = build
+        self.variants: dict[int, LayerT] = {}
+        self.last: LayerT = self.layer_for(0)
+
+    def layer_for(self, present: int) -> LayerT:
+        slots = max(1, present) if self.compact else self.max_slots
+        if slots not in self.variants:
+            self.variants[slots] = self._build(self.model, slots)
+        return self.variants[slots]
+
+    def solve(self, inst: Instance, *args, **kwargs) -> "LayerResult":
+        self.last = self.layer_for(int(np.count_nonzero(inst.obstacles.present)))
+        return self.last.solve(inst, *args, **kwargs)
+
+    @property
+    def solver(self):
+        """The persistent solver of the layer used last."""
+        return self.last.solver
+
+    @property
+    def problem(self) -> cp.Problem:
+        return self.last.problem
+
+
 class AngularLayer(_Layer):
     """Algorithm 1 line 6: min over theta_dd of J_theta + w_theta sum s_theta.
 
@@ -257,8 +317,8 @@ class AngularLayer(_Layer):
     region |theta[i] - th_hat[i]| <= theta_trust, i = 1..N.
     """
 
-    def __init__(self, model: MotionModel) -> None:
-        super().__init__(model)
+    def __init__(self, model: MotionModel, slots: int | None = None) -> None:
+        super().__init__(model, slots)
         N, dt, lim, w = self.N, self.dt, model.limits, self.w
         self.theta0 = cp.Parameter(name="theta0")
         self.theta_d0 = cp.Parameter(name="theta_d0")
@@ -335,8 +395,8 @@ class VelocityLayer(_Layer):
     command rate, and — through the positions — lateral tracking and the goal cost (8)).
     """
 
-    def __init__(self, model: MotionModel) -> None:
-        super().__init__(model)
+    def __init__(self, model: MotionModel, slots: int | None = None) -> None:
+        super().__init__(model, slots)
         N, dt, lim, w = self.N, self.dt, model.limits, self.w
         d, alpha = model.delay_steps, model.alpha
         self.v0 = cp.Parameter(name="v0")

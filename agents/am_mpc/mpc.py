@@ -50,17 +50,17 @@ import time
 import numpy as np
 
 from agents.am_mpc.joint import JointSCP, SolveInfo, collision_free, converged
-from agents.am_mpc.layers import AngularLayer, VelocityLayer, localize
+from agents.am_mpc.layers import AngularLayer, ByObstacleCount, VelocityLayer, localize
 from agents.am_mpc.model import Instance, MotionModel, Plan, total_cost
 
 
 class AlternatingMinimization:
-    """Algorithm 1 on two persistent layers (each built once)."""
+    """Algorithm 1 on two persistent layers (each built once per obstacle count)."""
 
     def __init__(self, model: MotionModel) -> None:
         self.model = model
-        self.angular = AngularLayer(model)
-        self.velocity = VelocityLayer(model)
+        self.angular = ByObstacleCount(AngularLayer, model)
+        self.velocity = ByObstacleCount(VelocityLayer, model)
 
     def solve(self, inst: Instance, guess: Plan) -> tuple[Plan, SolveInfo]:
         """Plan from ``guess`` (its controls, re-simulated from ``inst``); plan in inst's frame."""
