@@ -91,6 +91,37 @@ def test_short_episode_in_the_env():
     assert agent.stats()["fallbacks"] >= 1
 
 
+def test_model_heading_is_the_direction_of_motion():
+    """theta0 = heading + slip angle: the planned positions follow the bicycle's motion.
+
+    During the lane change the one-step lateral prediction error stays below 1 cm RMS (with
+    the bare heading it is about 2 cm, and 10 cm after 1 s)."""
+    import math
+
+    gym = pytest.importorskip("gymnasium")
+    import av_mpc_env  # noqa: F401  (registers the scenarios)
+    from av_mpc_env.scene import SceneView
+
+    config = {"observation": {"type": "scene"}, "action": {"mode": "velocity"}, "duration_s": 6.0}
+    env = gym.make("av_mpc_env/lane-change-v0", config=config)
+    agent = make_agent("am-mpc", {"actuator": {"model": "first_order", "tau_s": 0.5}})
+    obs, info = env.reset(seed=0)
+    agent.reset(env.observation_space, env.action_space, info)
+    errors, steered = [], 0
+    for _ in range(60):
+        action = agent.act(obs)
+        view, inst, plan = SceneView(obs), agent.last_instance, agent.last_plan
+        slip = math.atan(0.5 * math.tan(view.ego("steering_rad")))
+        assert inst.theta0 == pytest.approx(view.ego("heading_rad") + slip, abs=1e-12)
+        steered += abs(slip) > 1e-3
+        obs, _, terminated, truncated, _ = env.step(action)
+        errors.append(env.unwrapped.vehicle.position[1] - plan.y[1])
+        if terminated or truncated:
+            break
+    assert steered >= 10  # the lane change really steers
+    assert float(np.sqrt(np.mean(np.square(errors)))) < 0.01
+
+
 class _FailOnce:
     """Wraps a ``clarabel.DefaultSolver``: the next solve reports InsufficientProgress."""
 

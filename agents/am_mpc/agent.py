@@ -11,7 +11,11 @@ Registered agents (``agents/__init__.py``):
 
 Per decision step (:meth:`AMAgent.act`) [ours where the paper is silent]:
 
-1. the scene gives the ego state (x, y, heading, speed, realised acceleration, yaw rate),
+1. the scene gives the ego state (x, y, heading, steering, speed, realised acceleration,
+   yaw rate); the model's theta is the direction of *motion* (course), i.e. the heading plus
+   the bicycle's slip angle beta = atan(tan(steering) / 2): the model moves its positions
+   along theta, while highway-env's car moves along heading + beta (at 25 m/s and a yaw rate
+   of 0.4 rad/s using the bare heading under-predicts the lateral speed by about 1 m/s);
    the lanes (the admissible corridor: the lanes the task involves, see :meth:`corridor`), the task
    (``target_lane``, ``return_lane``, ``desired_speed_mps``) and the other vehicles;
 2. obstacles: the ``max_count`` nearest present vehicles within ``range_m`` (centre
@@ -194,7 +198,7 @@ class AMAgent:
         return Instance(
             x0=view.ego("x_m"),
             y0=view.ego("y_m"),
-            theta0=view.ego("heading_rad"),
+            theta0=view.ego("heading_rad") + math.atan(0.5 * math.tan(view.ego("steering_rad"))),
             theta_d0=theta_d0,
             v0=v0,
             a0=view.ego("accel_mps2"),
