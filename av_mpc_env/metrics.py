@@ -6,6 +6,7 @@ names in :data:`METRIC_NAMES`. Definitions (``a`` realised ego acceleration, ``j
 the finite difference of ``a`` over one simulation step, ``dt`` the simulation period):
 
 * ``collision`` - the ego crashed (bool as 0/1 in tables).
+* ``off_road`` - the ego's centre left the road (bool as 0/1; it also ends the episode).
 * ``stop_line_overrun_m`` - how far the ego's front bumper passed a red stop line (max, >= 0).
 * ``min_front_gap_m`` / ``min_rear_gap_m`` - bumper-to-bumper gap to the nearest vehicle ahead /
   behind that overlaps the ego lane, capped at ``metrics.gap_cap_m`` when there is none.
@@ -34,6 +35,7 @@ from av_mpc_env.env_config import MetricsConfig
 
 METRIC_NAMES: tuple[str, ...] = (
     "collision",
+    "off_road",
     "stop_line_overrun_m",
     "min_front_gap_m",
     "min_rear_gap_m",
@@ -100,9 +102,10 @@ class MetricsRecorder:
         self._ttc = np.full(max_steps + 1, np.inf)
         self._n = 0
         self._collision = False
+        self._off_road = False
         self._overrun_m = 0.0
 
-    def record(self, s: StepSample, collision: bool, stop_line_x_m: float = math.nan) -> None:
+    def record(self, s: StepSample, collision: bool, stop_line_x_m: float = math.nan, off_road: bool = False) -> None:
         """Add one simulation step. Jerk is the finite difference with the previous sample."""
         if self._n >= len(self._data):  # longer than announced: grow rather than lose data
             self._data = np.vstack([self._data, np.full_like(self._data, np.nan)])
@@ -124,6 +127,7 @@ class MetricsRecorder:
         self._ttc[n] = min(_ttc(s.front_gap_m, s.front_closing_mps), _ttc(s.rear_gap_m, s.rear_closing_mps))
         self._overrun_m = max(self._overrun_m, s.stop_line_overrun_m)
         self._collision = self._collision or collision
+        self._off_road = self._off_road or off_road
         self._n += 1
 
     @property
@@ -139,7 +143,7 @@ class MetricsRecorder:
         return {name: self._data[: self._n, i].copy() for i, name in enumerate(TRACE_FIELDS)}
 
     def episode_metrics(self) -> dict[str, float]:
-        """All of :data:`METRIC_NAMES` as finite floats (``collision`` as 0.0 / 1.0)."""
+        """All of :data:`METRIC_NAMES` as finite floats (``collision``, ``off_road`` as 0.0 / 1.0)."""
         c = self.config
         d = self._data[: self._n]
         if self._n == 0:
@@ -152,6 +156,7 @@ class MetricsRecorder:
         after = t >= self.event_time_s - 1e-9
         return {
             "collision": float(self._collision),
+            "off_road": float(self._off_road),
             "stop_line_overrun_m": self._overrun_m,
             "min_front_gap_m": _capped_min(d[:, _COL["front_gap_m"]], c.gap_cap_m),
             "min_rear_gap_m": _capped_min(d[:, _COL["rear_gap_m"]], c.gap_cap_m),

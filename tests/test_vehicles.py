@@ -67,6 +67,18 @@ def test_collision_is_detected_and_reported() -> None:
     assert env.unwrapped.decision_steps < env.unwrapped.cfg.max_decisions  # terminated early
 
 
+def test_leaving_the_road_is_reported_and_ends_the_episode() -> None:
+    env = gym.make("av_mpc_env/cut-in-v0")
+    steer_right = env.unwrapped.action_scale.to_action(0.0, -0.2)  # towards y < 0: off the road
+    info, _ = run_episode(env, lambda obs: steer_right)
+    m = info["episode_metrics"]
+    assert m["off_road"] == 1.0 and m["collision"] == 0.0
+    assert env.unwrapped.decision_steps < env.unwrapped.cfg.max_decisions  # terminated early
+    env = gym.make("av_mpc_env/cut-in-v0")
+    hold = env.unwrapped.action_scale.to_action(0.0, 0.0)
+    assert run_episode(env, lambda obs: hold)[0]["episode_metrics"]["off_road"] == 0.0
+
+
 def test_ego_state_is_readable_on_the_vehicle_and_in_the_scene() -> None:
     env = _make(observation={"type": "scene"})
     env.reset(seed=0)

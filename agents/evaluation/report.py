@@ -74,16 +74,16 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, dict[str, dict[str, Any]]
 
 def comparison_table(summary: dict[str, dict[str, dict[str, Any]]]) -> str:
     """The headline markdown table, one line per scenario and agent."""
-    head = ("| scenario | agent | n | collision rate [95% CI] | min front gap m: mean ± CI (p5) | "
+    head = ("| scenario | agent | n | collision rate [95% CI] | off road | min front gap m: mean ± CI (p5) | "
             "accel_dev_rms ± CI | rms_jerk ± CI | mean speed m/s | step ms: mean (p95) | fallbacks |")
-    lines = [head, "|" + "---|" * 10]
+    lines = [head, "|" + "---|" * 11]
     for scenario, by_agent in summary.items():
         for agent, s in by_agent.items():
             c = s["collision_rate"]
             g, d, j, v = s["min_front_gap_m"], s["accel_dev_rms"], s["rms_jerk"], s["mean_speed_mps"]
             lines.append(
                 f"| {scenario} | {agent} | {c['n']} | {c['rate']:.3f} [{c['ci95_low']:.3f}, {c['ci95_high']:.3f}] | "
-                f"{g['mean']:.2f} ± {g['ci95']:.2f} ({g['p5']:.2f}) | {d['mean']:.4f} ± {d['ci95']:.4f} | "
+                f"{s['off_road']['mean'] * s['off_road']['n']:.0f} | {g['mean']:.2f} ± {g['ci95']:.2f} ({g['p5']:.2f}) | {d['mean']:.4f} ± {d['ci95']:.4f} | "
                 f"{j['mean']:.3f} ± {j['ci95']:.3f} | {v['mean']:.2f} | "
                 f"{s['step_time_ms_mean']['mean']:.2f} ({s['step_time_ms_p95']['p95']:.2f}) | "
                 f"{s['fallbacks']['mean'] * s['fallbacks']['n']:.0f} |"

@@ -294,6 +294,7 @@ class ScenarioEnv(AbstractEnv):
             ),
             collision=bool(ego.crashed),
             stop_line_x_m=stop_x,
+            off_road=self.off_road,
         )
 
     # ------------------------------------------------------------------ state helpers
