@@ -19,7 +19,9 @@ the finite difference of ``a`` over one simulation step, ``dt`` the simulation p
 * ``hard_accel_violations`` - number of excursions (entries) of ``a`` outside the hard band.
 * ``speed_overshoot_pct`` - after ``event_time_s``: the largest excursion of the speed beyond
   its final value, in the direction of the step, in % of the step ``|v_end - v_event|``
-  (0 for steps below ``overshoot_min_step_mps``). Assumes the episode ends settled.
+  (0 for steps below ``overshoot_min_step_mps``). Assumes the episode ends settled; for a
+  manoeuvre that dips and recovers (brake, then return to the cruise speed) the step is small
+  and the percentage large, so read it with ``speed_overshoot_mps``, the same excursion in m/s.
 * ``accel_sign_changes`` - sign changes of ``a`` after the event, ignoring ``|a| <`` deadband.
 * ``distance_m``, ``mean_speed_mps``.
 """
@@ -50,6 +52,7 @@ METRIC_NAMES: tuple[str, ...] = (
     "jerk_dev_rms",
     "hard_accel_violations",
     "speed_overshoot_pct",
+    "speed_overshoot_mps",
     "accel_sign_changes",
     "distance_m",
     "mean_speed_mps",
@@ -170,7 +173,8 @@ class MetricsRecorder:
             "comfort_jerk_time_s": float(np.count_nonzero(j_dev > 0.0) * self.dt_s),
             "jerk_dev_rms": _rms(j_dev),
             "hard_accel_violations": float(np.count_nonzero(hard_out[1:] & ~hard_out[:-1]) + hard_out[0]),
-            "speed_overshoot_pct": _overshoot_pct(v[after], c.overshoot_min_step_mps),
+            "speed_overshoot_pct": _overshoot(v[after], c.overshoot_min_step_mps, percent=True),
+            "speed_overshoot_mps": _overshoot(v[after], c.overshoot_min_step_mps, percent=False),
             "accel_sign_changes": float(_sign_changes(a[after], c.sign_change_deadband_mps2)),
             "distance_m": float(d[-1, _COL["x_m"]] - d[0, _COL["x_m"]]),
             "mean_speed_mps": float(np.mean(v)),
@@ -202,14 +206,16 @@ def _capped_min(x: np.ndarray, cap: float) -> float:
     return float(min(np.min(finite), cap)) if finite.size else float(cap)
 
 
-def _overshoot_pct(v: np.ndarray, min_step: float) -> float:
+def _overshoot(v: np.ndarray, min_step: float, percent: bool) -> float:
+    """Largest excursion of ``v`` beyond its final value in the step's direction [m/s], or in
+    % of the step ``|v[-1] - v[0]|``; 0 for steps below ``min_step``."""
     if v.size < 2:
         return 0.0
     step = v[-1] - v[0]
     if abs(step) < min_step:
         return 0.0
-    beyond = (v - v[-1]) * np.sign(step)  # > 0 where the speed went past its final value
-    return float(max(np.max(beyond), 0.0) / abs(step) * 100.0)
+    beyond = max(float(np.max((v - v[-1]) * np.sign(step))), 0.0)  # > 0: past the final value
+    return float(beyond / abs(step) * 100.0) if percent else beyond
 
 
 def _sign_changes(a: np.ndarray, deadband: float) -> int:

@@ -12,6 +12,7 @@
 
     python benchmarks/am_vs_joint.py                # ~2-4 min on 2 cores
     python benchmarks/am_vs_joint.py --stride 1 --out /tmp/am_vs_joint.json
+    python benchmarks/am_vs_joint.py --init warm --velocity-trust 1 3 10   # joint's v_c trust region
 """
 
 from __future__ import annotations
@@ -66,9 +67,13 @@ def record(scenarios: tuple[str, ...], stride: int, seeds: tuple[int, ...]) -> l
     return problems
 
 
-def solve_all(problems: list[dict], init: str, stop_when_collision_free: bool = False) -> list[dict]:
+def solve_all(problems: list[dict], init: str, stop_when_collision_free: bool = False,
+              velocity_trust_mps: float | None = None) -> list[dict]:
     """Solve each problem with AM and joint (interleaved, so machine noise hits both)."""
-    config = dict(AGENT_CONFIG, iteration={"stop_when_collision_free": stop_when_collision_free})
+    iteration: dict = {"stop_when_collision_free": stop_when_collision_free}
+    if velocity_trust_mps is not None:  # the joint SCP's trust region on v_c (AM has none)
+        iteration["velocity_trust_mps"] = velocity_trust_mps
+    config = dict(AGENT_CONFIG, iteration=iteration)
     model = MotionModel(load_am_config(config))
     am, joint = AlternatingMinimization(model), JointSCP(model)
     warm = problems[0]
@@ -150,6 +155,8 @@ def main() -> None:
     parser.add_argument("--save-problems", type=Path, default=None)
     parser.add_argument("--stop-when-collision-free", action="store_true",
                         help="both solvers also stop once collision free (the paper's loop clause)")
+    parser.add_argument("--velocity-trust", type=float, nargs="+", default=[None],
+                        help="joint SCP trust region(s) on v_c [m/s] (default: the agent config's 3.0)")
     parser.add_argument("--out", type=Path, default=Path("/tmp/am_vs_joint.json"))
     args = parser.parse_args()
     if args.problems is not None:
@@ -162,11 +169,13 @@ def main() -> None:
         args.save_problems.write_bytes(pickle.dumps(problems))
     report = {"problems": len(problems), "stride": args.stride, "seeds": args.seeds,
               "stop_when_collision_free": args.stop_when_collision_free}
-    for init in (("warm", "cold") if args.init == "both" else (args.init,)):
-        rows = solve_all(problems, init, args.stop_when_collision_free)
-        report[init] = summarize(rows)
-        s = report[init]
-        print(f"\n== init: {init} ({s['both_solved']}/{s['instances']} solved by both)")
+    inits = ("warm", "cold") if args.init == "both" else (args.init,)
+    for init, trust in ((i, t) for t in args.velocity_trust for i in inits):
+        rows = solve_all(problems, init, args.stop_when_collision_free, trust)
+        key = init if trust is None else f"{init}, joint velocity trust {trust:g} m/s"
+        report[key] = summarize(rows)
+        s = report[key]
+        print(f"\n== init: {key} ({s['both_solved']}/{s['instances']} solved by both)")
         print(f"{'':8s}{'median ms':>10s}{'p95 ms':>9s}{'CPU med':>9s}{'CPU p95':>9s}{'iters':>7s}{'QPs':>6s}{'fail':>6s}")
         for name in ("am", "joint"):
             r = s[name]

@@ -136,3 +136,13 @@ def test_train_then_evaluate_the_saved_model_through_the_cli(tmp_path: Path, cap
     assert "/" not in safe and ":" not in safe
     assert (out / "traces" / "leader-braking" / safe / "seed0.csv").is_file()
     assert (out / "config" / f"agent-{safe}.yaml").is_file()
+
+
+def test_csv_values_round_trip_numpy_scalars():
+    """A metric computed in numpy (np.float64) is written as a plain float, not its repr."""
+    import numpy as np
+
+    from agents.evaluation.results import _fmt
+
+    assert _fmt(np.float64(0.1)) == "0.1" and float(_fmt(np.float64(1 / 3))) == 1 / 3
+    assert _fmt(np.int64(3)) == "3" and _fmt(2.5) == "2.5"

@@ -61,6 +61,7 @@ def test_overshoot_and_sign_changes_after_the_event() -> None:
     a = [0.3, -0.3] * 5 + [-1.0] * 20 + [0.5] * 10 + [0.0] * 20  # oscillation before the event is ignored
     m = _record(a, speeds=v, event_time_s=10 * DT)
     assert m["speed_overshoot_pct"] == pytest.approx(10.0)
+    assert m["speed_overshoot_mps"] == pytest.approx(1.0)
     assert m["accel_sign_changes"] == 1.0
 
 

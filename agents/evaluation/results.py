@@ -39,8 +39,10 @@ def safe_name(name: str) -> str:
 
 
 def _fmt(value: Any) -> str:
-    if isinstance(value, float):
-        return repr(value)  # round-trips exactly: the same episode gives the same text
+    if isinstance(value, (float, np.floating)):
+        return repr(float(value))  # round-trips exactly: the same episode gives the same text
+    if isinstance(value, np.integer):
+        return str(int(value))
     return str(value)
 
 
