@@ -34,8 +34,9 @@ edges and a red stop line as one more imaginary obstacle; curvature with the pre
 speed, in the angular layer only, plus a projection of the yaw rate onto it between layers;
 stopping rule: each layer's latest step changed J by less than epsilon (relative), the
 joint SCP's own test (``iteration.convergence``; the paper's "or collision free" clause is an
-option); one persistent QP per number of present obstacles (``obstacles.compact_rows``); the lane-following first guess; the guess repair; the fallback order
-(shifted plan, then braking at a_min / 2); the overtake return rule and the lateral corridor;
+option); one persistent QP per number of present obstacles (``obstacles.compact_rows``); the
+lane-following first guess; the guess repair; the fallback order (shifted plan, then braking
+at a_min / 2); the overtake return rule and the lateral corridor;
 theta measured as the direction of motion (heading + slip angle); the joint baseline's
 details (trust regions on both blocks, same J and tolerance);
 identification on a copy of the env with a 0.5 m/s speed step.

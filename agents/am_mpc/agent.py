@@ -190,7 +190,7 @@ class AMAgent:
         # kappa v or the yaw-rate bound would make the first rows infeasible).
         rate_cap = min(lim.yaw_rate_max_radps, lim.curvature_max_1pm * v0)
         theta_d0 = float(np.clip(view.ego("yaw_rate_radps"), -rate_cap, rate_cap))
-        centres, widths = view.lane("center_y_m"), view.lane("width_m")
+        centres = view.lane("center_y_m")
         lane = self.target_lane(view)
         y_min, y_max = self.corridor(view, lane)
         d = self.model.delay_steps

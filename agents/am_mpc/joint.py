@@ -40,7 +40,7 @@ class JointLayer(_Layer):
 
     def __init__(self, model: MotionModel, slots: int | None = None) -> None:
         super().__init__(model, slots)
-        N, dt, lim, w = self.N, self.dt, model.limits, self.w
+        N, dt, lim = self.N, self.dt, model.limits
         d, alpha = model.delay_steps, model.alpha
         self.v0 = cp.Parameter(name="v0")
         self.a0 = cp.Parameter(name="a0")

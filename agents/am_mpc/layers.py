@@ -24,8 +24,8 @@ Absent slots get ``gx = gy = 0, rhs = -1`` — a row that always holds — so th
 structure never changes with the number of obstacles. [ours] With ``obstacles.compact_rows``
 (default) :class:`ByObstacleCount` keeps one persistent layer per number of present
 obstacles (built on first use), each with only as many slots as needed: the same optimum
-without ~50 always-true rows per absent slot in the KKT system. The slack s[i] >= 0 is shared by all
-obstacles at step i (the paper's s_theta(t_i) / s_v(t_i)) and penalized with weight w (L1).
+without ~50 always-true rows per absent slot in the KKT system. The slack s[i] >= 0 is
+shared by all obstacles at step i (the paper's s_theta(t_i) / s_v(t_i)) and penalized with weight w (L1).
 Road edges (the paper's imaginary obstacles) are linear rows on y with their own slack
 [ours: soft with a large weight, so a warm start slightly across an edge cannot make the QP
 infeasible]. A red stop line [ours; not in the paper] is one more imaginary obstacle, the row
@@ -319,7 +319,7 @@ class AngularLayer(_Layer):
 
     def __init__(self, model: MotionModel, slots: int | None = None) -> None:
         super().__init__(model, slots)
-        N, dt, lim, w = self.N, self.dt, model.limits, self.w
+        N, dt, lim = self.N, self.dt, model.limits
         self.theta0 = cp.Parameter(name="theta0")
         self.theta_d0 = cp.Parameter(name="theta_d0")
         self.cx = cp.Parameter(N, name="cx")  # v_hat dt (cos th_hat + sin th_hat th_hat)
@@ -397,7 +397,7 @@ class VelocityLayer(_Layer):
 
     def __init__(self, model: MotionModel, slots: int | None = None) -> None:
         super().__init__(model, slots)
-        N, dt, lim, w = self.N, self.dt, model.limits, self.w
+        N, dt, lim = self.N, self.dt, model.limits
         d, alpha = model.delay_steps, model.alpha
         self.v0 = cp.Parameter(name="v0")
         self.a0 = cp.Parameter(name="a0")

@@ -27,10 +27,10 @@ change by less than epsilon" (``iteration.convergence``):
   to confirm (two QPs) than ``step``; kept to reproduce earlier measurements.
 
 The final plan is the last velocity-layer iterate: the velocity layer uses the exact model, so
-its positions satisfy the (conservative) CCP rows exactly where the slack is zero. [ours] After each velocity
-layer the yaw-rate profile is projected onto the curvature bound of the new speeds
-(:meth:`MotionModel.repaired`, a no-op when it holds); without it a speed drop can leave the
-next angular layer's trust-region centre outside its feasible set.
+its positions satisfy the (conservative) CCP rows exactly where the slack is zero. [ours]
+After each velocity layer the yaw-rate profile is projected onto the curvature bound of the
+new speeds (:meth:`MotionModel.repaired`, a no-op when it holds); without it a speed drop can
+leave the next angular layer's trust-region centre outside its feasible set.
 
 :class:`RecedingHorizonMPC` — warm starts and fallbacks (the paper: "initialized with the
 output of a high-level planner; subsequent iterations warm-start from the previous solution"):
