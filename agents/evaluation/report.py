@@ -26,7 +26,7 @@ from agents.evaluation.results import ResultsDir
 from av_mpc_env.metrics import METRIC_NAMES
 
 SUMMARY_METRICS = METRIC_NAMES + ("return", "step_time_ms_mean", "step_time_ms_p95", "step_time_ms_max",
-                                  "solver_failures", "fallbacks")
+                                  "solver_failures", "fallbacks", "solver_retries")
 
 
 def describe(values: list[float]) -> dict[str, float]:

@@ -31,6 +31,7 @@ EXTRA_COLUMNS: tuple[str, ...] = (
     "step_time_ms_max",
     "solver_failures",
     "fallbacks",
+    "solver_retries",
 )
 TIMING_COLUMNS: tuple[str, ...] = ("step_time_ms_mean", "step_time_ms_p95", "step_time_ms_max")
 COLUMNS: tuple[str, ...] = KEY_COLUMNS + av_mpc_env.METRIC_NAMES + EXTRA_COLUMNS
@@ -113,6 +114,8 @@ def run_episode(task: EpisodeTask) -> EpisodeResult:
         "step_time_ms_max": float(ms.max()),
         "solver_failures": float(stats.get("solver_failures", 0.0)),
         "fallbacks": float(stats.get("fallbacks", 0.0)),
+        # QPs re-solved on a rebuilt solver after a failed attempt (AM agents; 0 elsewhere)
+        "solver_retries": float(stats.get("solver_retries", 0.0)),
     }
     return EpisodeResult(task, row, info.get("episode_trace"), stats, time.perf_counter() - start)
 
