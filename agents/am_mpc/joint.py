@@ -40,15 +40,9 @@ class JointLayer(_Layer):
 
     def __init__(self, model: MotionModel, slots: int | None = None) -> None:
         super().__init__(model, slots)
-        N, dt, lim = self.N, self.dt, model.limits
-        d, alpha = model.delay_steps, model.alpha
-        self.v0 = cp.Parameter(name="v0")
-        self.a0 = cp.Parameter(name="a0")
-        self.v_desired = cp.Parameter(name="v_desired")
+        N, dt, lim, d = self.N, self.dt, model.limits, model.delay_steps
         self.theta0 = cp.Parameter(name="theta0")
         self.theta_d0 = cp.Parameter(name="theta_d0")
-        self.cth = cp.Parameter(N, name="cos_theta_dt")  # dt cos th_hat
-        self.sth = cp.Parameter(N, name="sin_theta_dt")  # dt sin th_hat
         self.vs = cp.Parameter(N, name="v_sin_dt")  # dt v_hat sin th_hat
         self.vc_ = cp.Parameter(N, name="v_cos_dt")  # dt v_hat cos th_hat
         self.ox = cp.Parameter(N, name="offset_x")  # dt v_hat sin th_hat th_hat
@@ -57,29 +51,19 @@ class JointLayer(_Layer):
         self.v_c_hat = cp.Parameter(N, name="v_c_hat")
         self.theta_trust = cp.Parameter(nonneg=True, name="theta_trust")
         self.v_trust = cp.Parameter(nonneg=True, name="v_trust")
-        self.past = cp.Parameter(d, name="past_commands") if d > 0 else None
-        self.v_c = cp.Variable(N, name="v_c")
-        self.v = cp.Variable(N + 1, name="v")
+        velocity_chain = self._velocity_chain()
         self.theta_dd = cp.Variable(N, name="theta_dd")
         self.theta = cp.Variable(N + 1, name="theta")
         self.theta_d = cp.Variable(N + 1, name="theta_d")
         v, vc, x, y = self.v, self.v_c, self.x, self.y
         th, thd, tdd = self.theta, self.theta_d, self.theta_dd
-        u = cp.hstack([self.past, vc[: N - d]]) if d > 0 else vc
-        acc = (v[1:] - v[:-1]) / dt
-        cons = self._shared_constraints() + [
-            v[0] == self.v0,
-            v[1:] == alpha * v[:-1] + (1.0 - alpha) * u,
+        cons = self._shared_constraints() + velocity_chain + [
             th[0] == self.theta0,
             thd[0] == self.theta_d0,
             thd[1:] == thd[:-1] + dt * tdd,
             th[1:] == th[:-1] + dt * thd[:-1] + (dt * dt / 2.0) * tdd,
             x[1:] == x[:-1] + cp.multiply(self.cth, v[:-1]) - cp.multiply(self.vs, th[:-1]) + self.ox,
             y[1:] == y[:-1] + cp.multiply(self.sth, v[:-1]) + cp.multiply(self.vc_, th[:-1]) + self.oy,
-            vc >= 0,
-            vc <= lim.v_max_mps,
-            acc[d:] >= lim.a_min_mps2,
-            acc[d:] <= lim.a_max_mps2,
             thd[1:] <= lim.yaw_rate_max_radps,
             -(thd[1:]) <= lim.yaw_rate_max_radps,
             tdd <= lim.yaw_accel_max_radps2,
@@ -98,17 +82,13 @@ class JointLayer(_Layer):
         self._build(cost.expression(), cons, {"v_c": vc, "theta_dd": tdd})
 
     def solve(self, inst: Instance, last: Plan, theta_trust: float, v_trust: float) -> LayerResult:
-        dt, d = self.dt, self.model.delay_steps
+        dt = self.dt
         v, th = last.v[:-1], last.theta[:-1]
         c, s = np.cos(th), np.sin(th)
         self._set_shared(inst, last.x, last.y)
-        self.set(self.v0, inst.v0)
-        self.set(self.a0, inst.a0)
-        self.set(self.v_desired, inst.v_desired)
+        self._set_velocity_chain(inst, last)
         self.set(self.theta0, inst.theta0)
         self.set(self.theta_d0, inst.theta_d0)
-        self.set(self.cth, c * dt)
-        self.set(self.sth, s * dt)
         self.set(self.vs, v * s * dt)
         self.set(self.vc_, v * c * dt)
         self.set(self.ox, v * s * th * dt)
@@ -117,8 +97,6 @@ class JointLayer(_Layer):
         self.set(self.v_c_hat, last.v_c)
         self.set(self.theta_trust, theta_trust)
         self.set(self.v_trust, v_trust)
-        if self.past is not None:
-            self.set(self.past, self.model.applied_commands(last.v_c, inst.past_commands)[:d])
         r = self.solver.solve()
         if not r.ok:
             return LayerResult(False, r.status, np.inf, None, None, r.iterations, r.retried)

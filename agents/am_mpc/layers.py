@@ -191,6 +191,45 @@ class _Layer:
             x1 <= self.x_stop + self.s_stop,
         ]
 
+    def _velocity_chain(self) -> list:
+        """The speed block of the velocity layer and the joint SCP: Parameters v0, a0,
+        v_desired, cth / sth (dt cos / sin of the heading iterate), the issued commands still in
+        the dead time; Variables v_c (N,), v (N+1,); returns the actuator chain and the bounds
+        0 <= v_c <= v_max, a_min <= a <= a_max (rows the commands can still reach, i >= d)."""
+        N, dt, lim = self.N, self.dt, self.model.limits
+        d, alpha = self.model.delay_steps, self.model.alpha
+        self.v0 = cp.Parameter(name="v0")
+        self.a0 = cp.Parameter(name="a0")
+        self.v_desired = cp.Parameter(name="v_desired")
+        self.cth = cp.Parameter(N, name="cos_theta_dt")  # dt cos th_hat
+        self.sth = cp.Parameter(N, name="sin_theta_dt")  # dt sin th_hat
+        self.past = cp.Parameter(d, name="past_commands") if d > 0 else None
+        self.v_c = cp.Variable(N, name="v_c")
+        self.v = cp.Variable(N + 1, name="v")
+        v, vc = self.v, self.v_c
+        u = cp.hstack([self.past, vc[: N - d]]) if d > 0 else vc
+        acc = (v[1:] - v[:-1]) / dt
+        return [
+            v[0] == self.v0,
+            v[1:] == alpha * v[:-1] + (1.0 - alpha) * u,
+            vc >= 0,
+            vc <= lim.v_max_mps,
+            acc[d:] >= lim.a_min_mps2,
+            acc[d:] <= lim.a_max_mps2,
+        ]
+
+    def _set_velocity_chain(self, inst: Instance, last: Plan) -> None:
+        """Values of the :meth:`_velocity_chain` Parameters for ``inst`` about ``last``."""
+        th = last.theta[:-1]
+        self.set(self.v0, inst.v0)
+        self.set(self.a0, inst.a0)
+        self.set(self.v_desired, inst.v_desired)
+        self.set(self.cth, np.cos(th) * self.dt)
+        self.set(self.sth, np.sin(th) * self.dt)
+        if self.past is not None:
+            d = self.model.delay_steps
+            self.set(self.past, self.model.applied_commands(last.v_c, inst.past_commands)[:d])
+
     def _shared_cost(self) -> QuadraticCost:
         """Terms of J that depend on the positions: lateral tracking, goal (8), slacks."""
         w, N = self.w, self.N
@@ -397,28 +436,11 @@ class VelocityLayer(_Layer):
 
     def __init__(self, model: MotionModel, slots: int | None = None) -> None:
         super().__init__(model, slots)
-        N, dt, lim = self.N, self.dt, model.limits
-        d, alpha = model.delay_steps, model.alpha
-        self.v0 = cp.Parameter(name="v0")
-        self.a0 = cp.Parameter(name="a0")
-        self.v_desired = cp.Parameter(name="v_desired")
-        self.cth = cp.Parameter(N, name="cos_theta_dt")
-        self.sth = cp.Parameter(N, name="sin_theta_dt")
-        self.past = cp.Parameter(d, name="past_commands") if d > 0 else None
-        self.v_c = cp.Variable(N, name="v_c")
-        self.v = cp.Variable(N + 1, name="v")
+        cons = self._shared_constraints() + self._velocity_chain()
         v, vc, x, y = self.v, self.v_c, self.x, self.y
-        u = cp.hstack([self.past, vc[: N - d]]) if d > 0 else vc
-        acc = (v[1:] - v[:-1]) / dt
-        cons = self._shared_constraints() + [
-            v[0] == self.v0,
-            v[1:] == alpha * v[:-1] + (1.0 - alpha) * u,
+        cons += [
             x[1:] == x[:-1] + cp.multiply(self.cth, v[:-1]),
             y[1:] == y[:-1] + cp.multiply(self.sth, v[:-1]),
-            vc >= 0,
-            vc <= lim.v_max_mps,
-            acc[d:] >= lim.a_min_mps2,
-            acc[d:] <= lim.a_max_mps2,
         ]
         cost = self._shared_cost()
         self._speed_cost(cost, v, vc, self.v_desired, self.a0)
@@ -426,15 +448,8 @@ class VelocityLayer(_Layer):
 
     def solve(self, inst: Instance, last: Plan) -> LayerResult:
         """One CCP step: collision rows linearized at the last iterate's positions."""
-        dt, d = self.dt, self.model.delay_steps
         self._set_shared(inst, last.x, last.y)
-        self.set(self.v0, inst.v0)
-        self.set(self.a0, inst.a0)
-        self.set(self.v_desired, inst.v_desired)
-        self.set(self.cth, np.cos(last.theta[:-1]) * dt)
-        self.set(self.sth, np.sin(last.theta[:-1]) * dt)
-        if self.past is not None:
-            self.set(self.past, self.model.applied_commands(last.v_c, inst.past_commands)[:d])
+        self._set_velocity_chain(inst, last)
         r: SolveResult = self.solver.solve()
         if not r.ok:
             return LayerResult(False, r.status, np.inf, None, None, r.iterations, r.retried)
