@@ -157,6 +157,7 @@ class MetricsRecorder:
         j_dev = _band_distance(jerk, c.comfort_jerk_mps3)
         hard_out = _band_distance(a, c.hard_accel_mps2) > 0.0
         after = t >= self.event_time_s - 1e-9
+        overshoot_mps, overshoot_pct = _overshoot(v[after], c.overshoot_min_step_mps)
         return {
             "collision": float(self._collision),
             "off_road": float(self._off_road),
@@ -173,8 +174,8 @@ class MetricsRecorder:
             "comfort_jerk_time_s": float(np.count_nonzero(j_dev > 0.0) * self.dt_s),
             "jerk_dev_rms": _rms(j_dev),
             "hard_accel_violations": float(np.count_nonzero(hard_out[1:] & ~hard_out[:-1]) + hard_out[0]),
-            "speed_overshoot_pct": _overshoot(v[after], c.overshoot_min_step_mps, percent=True),
-            "speed_overshoot_mps": _overshoot(v[after], c.overshoot_min_step_mps, percent=False),
+            "speed_overshoot_pct": overshoot_pct,
+            "speed_overshoot_mps": overshoot_mps,
             "accel_sign_changes": float(_sign_changes(a[after], c.sign_change_deadband_mps2)),
             "distance_m": float(d[-1, _COL["x_m"]] - d[0, _COL["x_m"]]),
             "mean_speed_mps": float(np.mean(v)),
@@ -206,16 +207,16 @@ def _capped_min(x: np.ndarray, cap: float) -> float:
     return float(min(np.min(finite), cap)) if finite.size else float(cap)
 
 
-def _overshoot(v: np.ndarray, min_step: float, percent: bool) -> float:
-    """Largest excursion of ``v`` beyond its final value in the step's direction [m/s], or in
-    % of the step ``|v[-1] - v[0]|``; 0 for steps below ``min_step``."""
+def _overshoot(v: np.ndarray, min_step: float) -> tuple[float, float]:
+    """Largest excursion of ``v`` beyond its final value in the step's direction: (m/s, % of
+    the step ``|v[-1] - v[0]|``); (0, 0) for steps below ``min_step``."""
     if v.size < 2:
-        return 0.0
-    step = v[-1] - v[0]
+        return 0.0, 0.0
+    step = float(v[-1] - v[0])
     if abs(step) < min_step:
-        return 0.0
+        return 0.0, 0.0
     beyond = max(float(np.max((v - v[-1]) * np.sign(step))), 0.0)  # > 0: past the final value
-    return float(beyond / abs(step) * 100.0) if percent else beyond
+    return beyond, beyond / abs(step) * 100.0
 
 
 def _sign_changes(a: np.ndarray, deadband: float) -> int:
