@@ -8,7 +8,10 @@
    guess, with the same model, objective, constraints, tolerance and solver path (persistent
    Clarabel); ``--init cold`` also solves from the lane-following initial guess instead.
 3. Report median / p95 solve time per MPC step, iterations, QP solves, final cost J (true
-   model) and the per-instance cost ratio AM / joint.
+   model) and the per-instance cost ratio AM / joint; and the time inside Clarabel alone
+   (per step and per QP), which bounds what AM's structure can gain: even with no Python
+   around the QPs AM is 2x faster only if it needs fewer than ``0.5 x joint solver time /
+   AM time per QP`` QPs per step, and it needs at least 2 (one per layer).
 
     python benchmarks/am_vs_joint.py                # ~2-4 min on 2 cores
     python benchmarks/am_vs_joint.py --stride 1 --out /tmp/am_vs_joint.json
@@ -89,6 +92,7 @@ def solve_all(problems: list[dict], init: str, stop_when_collision_free: bool = 
             _plan, info = solver.solve(inst, guess)
             row[f"{name}_ms"] = (time.perf_counter() - t0) * 1e3
             row[f"{name}_cpu_ms"] = (time.process_time() - c0) * 1e3  # robust to a loaded machine
+            row[f"{name}_qp_ms"] = info.qp_time_s * 1e3  # inside Clarabel only
             row[f"{name}_ok"] = info.ok
             row[f"{name}_iterations"] = info.iterations
             row[f"{name}_qp_solves"] = info.qp_solves
@@ -109,6 +113,10 @@ def summarize(rows: list[dict]) -> dict:
             "solve_ms_median": float(np.median(ms)),
             "solve_ms_p95": float(np.percentile(ms, 95)),
             "solve_ms_mean": float(ms.mean()),
+            "qp_ms_median": float(np.median([r[f"{name}_qp_ms"] for r in ok])),
+            "qp_ms_mean": float(np.mean([r[f"{name}_qp_ms"] for r in ok])),
+            # mean time of one QP: total solver time / total QPs
+            "ms_per_qp": float(sum(r[f"{name}_qp_ms"] for r in ok) / sum(r[f"{name}_qp_solves"] for r in ok)),
             "iterations_mean": float(np.mean([r[f"{name}_iterations"] for r in ok])),
             "qp_solves_mean": float(np.mean([r[f"{name}_qp_solves"] for r in ok])),
             "cost_median": float(np.median([r[f"{name}_cost"] for r in ok])),
@@ -130,6 +138,13 @@ def summarize(rows: list[dict]) -> dict:
     out["speedup_p95"] = out["joint"]["solve_ms_p95"] / out["am"]["solve_ms_p95"]
     out["speedup_per_instance_median"] = float(np.median([r["joint_ms"] / r["am_ms"] for r in ok]))
     out["speedup_cpu_median"] = out["joint"]["cpu_ms_median"] / out["am"]["cpu_ms_median"]
+    # The QP solver's share alone (no Python around the QPs): what AM's structure can change.
+    am, jt = out["am"], out["joint"]
+    out["speedup_qp_only_mean"] = jt["qp_ms_mean"] / am["qp_ms_mean"]
+    out["layer_vs_joint_qp_time"] = am["ms_per_qp"] / jt["ms_per_qp"]
+    # QPs per step AM could afford, at its measured time per QP, to spend half the joint's
+    # solver time; AM needs at least 2 (one per layer), the joint at least 1.
+    out["am_qp_budget_for_2x"] = 0.5 * jt["qp_ms_mean"] / am["ms_per_qp"]
     out["load_avg_1min"] = os.getloadavg()[0]
     by = {}
     for s in sorted({r["scenario"] for r in ok}):
@@ -181,6 +196,11 @@ def main() -> None:
             r = s[name]
             print(f"{name:8s}{r['solve_ms_median']:10.1f}{r['solve_ms_p95']:9.1f}{r['cpu_ms_median']:9.1f}"
                   f"{r['cpu_ms_p95']:9.1f}{r['iterations_mean']:7.2f}{r['qp_solves_mean']:6.2f}{r['failures']:6d}")
+        print(f"inside Clarabel only: AM {s['am']['qp_ms_mean']:.1f} ms/step ({s['am']['ms_per_qp']:.2f} ms per layer QP), "
+              f"joint {s['joint']['qp_ms_mean']:.1f} ms/step ({s['joint']['ms_per_qp']:.2f} ms per QP): "
+              f"joint/AM {s['speedup_qp_only_mean']:.2f}x; a layer QP costs {s['layer_vs_joint_qp_time']:.2f} of a joint QP")
+        print(f"  for 2x on solver time alone AM could afford {s['am_qp_budget_for_2x']:.2f} QPs per step "
+              f"(it needs >= 2, one per layer; it used {s['am']['qp_solves_mean']:.2f})")
         g = s["cost_gap_am_vs_joint"]
         print(f"speed-up joint/AM: median {s['speedup_median']:.2f}x, p95 {s['speedup_p95']:.2f}x, "
               f"per-instance median {s['speedup_per_instance_median']:.2f}x, CPU median {s['speedup_cpu_median']:.2f}x "

@@ -22,6 +22,7 @@ data (counted in ``PersistentClarabel.retries``; see :meth:`PersistentClarabel.s
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import clarabel
@@ -41,7 +42,9 @@ class SolveResult:
     """Outcome of one QP solve: ``ok`` and the variable values (by variable name).
 
     ``retried``: the first attempt failed and this is the result of the retry with a rebuilt
-    solver (:meth:`PersistentClarabel.solve`).
+    solver (:meth:`PersistentClarabel.solve`). ``solver_time_s``: wall time inside Clarabel
+    (set-up or data update, and solve; all attempts) [s], i.e. the QP solver's own work
+    without the Python around it — what the AM-vs-joint benchmark compares per QP.
     """
 
     ok: bool
@@ -50,6 +53,7 @@ class SolveResult:
     values: dict[str, np.ndarray]
     iterations: int
     retried: bool = False
+    solver_time_s: float = 0.0
 
 
 def clarabel_settings(max_iter: int) -> clarabel.DefaultSettings:
@@ -163,6 +167,7 @@ class PersistentClarabel:
         self._solver = None  # rebuild: new equilibration for the current data
         retry = self._attempt(P_data, q, d, A_data, b)
         retry.iterations += result.iterations
+        retry.solver_time_s += result.solver_time_s
         retry.retried = True
         if retry.ok:
             self.retry_successes += 1
@@ -170,6 +175,7 @@ class PersistentClarabel:
 
     def _attempt(self, P_data, q, d, A_data, b) -> SolveResult:
         """One solve: build the solver if there is none, else update it in place."""
+        t0 = time.perf_counter()
         try:
             if self._solver is None:
                 P = self._P_pattern.copy()
@@ -185,7 +191,8 @@ class PersistentClarabel:
             sol = self._solver.solve()
         except Exception as exc:  # a Clarabel panic or a changed pattern: rebuild next time
             self._solver = None
-            return SolveResult(False, f"error: {exc}", np.inf, {}, 0)
+            return SolveResult(False, f"error: {exc}", np.inf, {}, 0, solver_time_s=time.perf_counter() - t0)
+        solver_time_s = time.perf_counter() - t0
         status = str(sol.status)
         ok = status in ACCEPTED
         x = np.asarray(sol.x, dtype=float)
@@ -195,7 +202,8 @@ class PersistentClarabel:
                 values[name] = x[col : col + size].reshape(shape, order="F")
         else:
             ok = False
-        return SolveResult(ok, status, float(sol.obj_val) + d if ok else np.inf, values, int(sol.iterations))
+        objective = float(sol.obj_val) + d if ok else np.inf
+        return SolveResult(ok, status, objective, values, int(sol.iterations), solver_time_s=solver_time_s)
 
 
 def _indptr(cols: np.ndarray, n: int) -> np.ndarray:
@@ -212,6 +220,7 @@ class CvxpySolve:
         self.max_iter = max_iter
 
     def solve(self) -> SolveResult:
+        t0 = time.perf_counter()
         try:
             self.problem.solve(
                 solver=cp.CLARABEL, warm_start=True, presolve_enable=False, max_iter=self.max_iter
@@ -222,7 +231,9 @@ class CvxpySolve:
         ok = status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
         values = {name: np.asarray(v.value, float) for name, v in self.variables.items()} if ok else {}
         iters = int(self.problem.solver_stats.num_iters or 0) if ok else 0
-        return SolveResult(ok, status, float(self.problem.value) if ok else np.inf, values, iters)
+        # CVXPY path: the whole problem.solve (canonicalization included)
+        return SolveResult(ok, status, float(self.problem.value) if ok else np.inf, values, iters,
+                           solver_time_s=time.perf_counter() - t0)
 
 
 def make_solver(kind: str, problem: cp.Problem, variables: dict[str, cp.Variable], max_iter: int):

@@ -98,9 +98,7 @@ class JointLayer(_Layer):
         self.set(self.theta_trust, theta_trust)
         self.set(self.v_trust, v_trust)
         r = self.solver.solve()
-        if not r.ok:
-            return LayerResult(False, r.status, np.inf, None, None, r.iterations, r.retried)
-        return LayerResult(True, r.status, r.objective, r.values["v_c"], r.values["theta_dd"], r.iterations, r.retried)
+        return LayerResult.of(r, lambda: r.values["v_c"], lambda: r.values["theta_dd"])
 
 
 @dataclass
@@ -111,6 +109,8 @@ class SolveInfo:
     :param qp_solves: number of QPs solved; :param qp_iterations: total Clarabel iterations.
     :param cost: final J on the true model; :param costs: J after every layer / step.
     :param solver_retries: QPs re-solved on a rebuilt Clarabel solver after a failed attempt.
+    :param qp_time_s: time inside the QP solver, summed over the QPs [s] (``solve_time_s``
+        minus this is the Python around the QPs: parameter values, rollouts, costs).
     :param early_stop: a QP failed after at least one completed iteration and the solve
         returned the last completed iterate instead of failing (``ok`` stays true).
     """
@@ -123,8 +123,16 @@ class SolveInfo:
     cost: float = float("inf")
     costs: list[float] = field(default_factory=list)
     solve_time_s: float = 0.0
+    qp_time_s: float = 0.0
     solver_retries: int = 0
     early_stop: bool = False
+
+    def count(self, r: LayerResult) -> None:
+        """Add one QP solve (a layer or an SCP step) to the counters."""
+        self.qp_solves += 1
+        self.qp_iterations += r.qp_iterations
+        self.qp_time_s += r.solver_time_s
+        self.solver_retries += int(r.retried)
 
 
 def collision_free(inst: Instance, plan: Plan) -> bool:
@@ -162,9 +170,7 @@ class JointSCP:
         info = SolveInfo(ok=True, status="solved", costs=[total_cost(self.model, local, plan)])
         for _ in range(it.max_iterations):
             r = self.layer.solve(local, plan, it.heading_trust_rad, it.velocity_trust_mps)
-            info.qp_solves += 1
-            info.qp_iterations += r.qp_iterations
-            info.solver_retries += int(r.retried)
+            info.count(r)
             if not r.ok:
                 # after a completed step keep it (``plan`` is still that iterate)
                 if info.iterations >= 1:

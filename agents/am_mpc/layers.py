@@ -135,7 +135,8 @@ class LayerResult:
     """A layer's solution: the new controls, its QP objective and solver info.
 
     ``retried``: the QP was re-solved on a rebuilt Clarabel solver after a failed first
-    attempt (:meth:`agents.am_mpc.fast.PersistentClarabel.solve`).
+    attempt (:meth:`agents.am_mpc.fast.PersistentClarabel.solve`). ``solver_time_s``: time
+    spent inside the QP solver [s] (:attr:`agents.am_mpc.fast.SolveResult.solver_time_s`).
     """
 
     ok: bool
@@ -145,6 +146,15 @@ class LayerResult:
     theta_dd: np.ndarray | None
     qp_iterations: int
     retried: bool = False
+    solver_time_s: float = 0.0
+
+    @classmethod
+    def of(cls, r: SolveResult, v_c: Callable[[], np.ndarray], theta_dd: Callable[[], np.ndarray]) -> "LayerResult":
+        """The layer result of QP solve ``r``; the controls are read (``v_c()``,
+        ``theta_dd()``) only if the solve succeeded."""
+        if not r.ok:
+            return cls(False, r.status, np.inf, None, None, r.iterations, r.retried, r.solver_time_s)
+        return cls(True, r.status, r.objective, v_c(), theta_dd(), r.iterations, r.retried, r.solver_time_s)
 
 
 class _Layer:
@@ -407,9 +417,7 @@ class AngularLayer(_Layer):
         self.set(self.theta_hat, last.theta[1:])
         self.set(self.trust, trust_rad)
         r: SolveResult = self.solver.solve()
-        if not r.ok:
-            return LayerResult(False, r.status, np.inf, None, None, r.iterations, r.retried)
-        return LayerResult(True, r.status, r.objective, last.v_c.copy(), r.values["theta_dd"], r.iterations, r.retried)
+        return LayerResult.of(r, last.v_c.copy, lambda: r.values["theta_dd"])
 
 
 class VelocityLayer(_Layer):
@@ -451,6 +459,4 @@ class VelocityLayer(_Layer):
         self._set_shared(inst, last.x, last.y)
         self._set_velocity_chain(inst, last)
         r: SolveResult = self.solver.solve()
-        if not r.ok:
-            return LayerResult(False, r.status, np.inf, None, None, r.iterations, r.retried)
-        return LayerResult(True, r.status, r.objective, r.values["v_c"], last.theta_dd.copy(), r.iterations, r.retried)
+        return LayerResult.of(r, lambda: r.values["v_c"], last.theta_dd.copy)

@@ -75,9 +75,7 @@ class AlternatingMinimization:
         for _ in range(it.max_iterations):
             accepted = plan  # the last accepted iterate (a velocity-layer plan after iteration 1)
             ra = self.angular.solve(local, plan, it.heading_trust_rad)
-            info.qp_solves += 1
-            info.qp_iterations += ra.qp_iterations
-            info.solver_retries += int(ra.retried)
+            info.count(ra)
             if not ra.ok:
                 _layer_failed(info, f"angular: {ra.status}")
                 break
@@ -88,9 +86,7 @@ class AlternatingMinimization:
                 plan = accepted  # a fixed point of both layers: keep the velocity iterate
                 break
             rv = self.velocity.solve(local, plan)
-            info.qp_solves += 1
-            info.qp_iterations += rv.qp_iterations
-            info.solver_retries += int(rv.retried)
+            info.count(rv)
             if not rv.ok:
                 _layer_failed(info, f"velocity: {rv.status}")
                 plan = accepted  # not the half-done angular iterate
