@@ -149,7 +149,7 @@ class LayerResult:
     solver_time_s: float = 0.0
 
     @classmethod
-    def of(cls, r: SolveResult, v_c: Callable[[], np.ndarray], theta_dd: Callable[[], np.ndarray]) -> "LayerResult":
+    def of(cls, r: SolveResult, v_c: Callable[[], np.ndarray], theta_dd: Callable[[], np.ndarray]) -> LayerResult:
         """The layer result of QP solve ``r``; the controls are read (``v_c()``,
         ``theta_dd()``) only if the solve succeeded."""
         if not r.ok:
