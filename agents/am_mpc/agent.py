@@ -53,6 +53,7 @@ from agents.am_mpc.config import AMConfig, load_am_config
 from agents.am_mpc.model import Instance, MotionModel, Obstacles
 from agents.am_mpc.mpc import RecedingHorizonMPC
 from agents.am_mpc.sysid import ActuatorFit, identify_actuator
+from agents.base import action_scale_for
 from agents.lateral import steering_for_yaw_rate
 from av_mpc_env.action_scale import ActionScale
 from av_mpc_env.scene import VEH, SceneView
@@ -91,7 +92,7 @@ class AMAgent:
         return fit
 
     def reset(self, observation_space: gym.Space, action_space: gym.Space, info: dict) -> None:
-        self.scale = ActionScale.from_info(info)
+        self.scale = action_scale_for(action_space, info)
         dt = float(info.get("dt_s", self.config.dt_s))
         self.decision_steps = max(1, int(round(dt / self.config.dt_s)))
         if self.config.actuator.model == "identified":

@@ -134,6 +134,15 @@ class SolveInfo:
         self.qp_time_s += r.solver_time_s
         self.solver_retries += int(r.retried)
 
+    def fail(self, status: str) -> None:
+        """A QP (layer or SCP step) failed: the solve fails if no iteration has completed yet;
+        after at least one completed iteration it stops early and keeps that iterate (``ok``
+        stays true, ``early_stop`` is set, the status names the failure)."""
+        if self.iterations >= 1:
+            self.early_stop, self.status = True, f"early stop after {self.iterations}: {status}"
+        else:
+            self.ok, self.status = False, status
+
 
 def collision_free(inst: Instance, plan: Plan) -> bool:
     """No true-model collision, road-edge or stop-line violation anywhere on the plan."""
@@ -172,11 +181,7 @@ class JointSCP:
             r = self.layer.solve(local, plan, it.heading_trust_rad, it.velocity_trust_mps)
             info.count(r)
             if not r.ok:
-                # after a completed step keep it (``plan`` is still that iterate)
-                if info.iterations >= 1:
-                    info.early_stop, info.status = True, f"early stop after {info.iterations}: joint: {r.status}"
-                else:
-                    info.ok, info.status = False, f"joint: {r.status}"
+                info.fail(f"joint: {r.status}")  # ``plan`` is still the last completed step
                 break
             plan = self.model.rollout(local, r.v_c, r.theta_dd)
             info.iterations += 1

@@ -258,7 +258,7 @@ def collision_violation(plan: Plan, inst: Instance) -> np.ndarray:
 
 
 def road_violation(plan: Plan, inst: Instance) -> np.ndarray:
-    """Road-edge plus stop-line violation per step i = 1..N [m], shape (N,)."""
+    """Road-edge violation per step i = 1..N [m], shape (N,) (stop line: :func:`stop_violation`)."""
     y = plan.y[1:]
     return np.maximum(0.0, inst.y_min - y) + np.maximum(0.0, y - inst.y_max)
 

@@ -77,7 +77,7 @@ class AlternatingMinimization:
             ra = self.angular.solve(local, plan, it.heading_trust_rad)
             info.count(ra)
             if not ra.ok:
-                _layer_failed(info, f"angular: {ra.status}")
+                info.fail(f"angular: {ra.status}")
                 break
             plan = m.rollout(local, plan.v_c, ra.theta_dd)
             j_theta = total_cost(m, local, plan)
@@ -88,7 +88,7 @@ class AlternatingMinimization:
             rv = self.velocity.solve(local, plan)
             info.count(rv)
             if not rv.ok:
-                _layer_failed(info, f"velocity: {rv.status}")
+                info.fail(f"velocity: {rv.status}")
                 plan = accepted  # not the half-done angular iterate
                 break
             # Project the yaw rate onto |theta_d| <= kappa v of the *new* speeds (a no-op when
@@ -109,16 +109,6 @@ class AlternatingMinimization:
         info.cost = info.costs[-1] if info.ok else float("inf")
         info.solve_time_s = time.perf_counter() - t0
         return m.rollout(inst, plan.v_c, plan.theta_dd), info
-
-
-def _layer_failed(info: SolveInfo, status: str) -> None:
-    """A layer (or joint SCP step) failed: the solve fails if no iteration has completed yet;
-    after at least one completed iteration it stops early and keeps that iterate (``ok`` stays
-    true, ``early_stop`` is set, the status names the failure)."""
-    if info.iterations >= 1:
-        info.early_stop, info.status = True, f"early stop after {info.iterations}: {status}"
-    else:
-        info.ok, info.status = False, status
 
 
 def make_solver(model: MotionModel) -> AlternatingMinimization | JointSCP:

@@ -21,8 +21,9 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from agents.base import action_scale_for
 from agents.lateral import lane_keeping_steering
-from av_mpc_env import ActionScale, SceneView
+from av_mpc_env import SceneView
 from av_mpc_env.config import from_dict, spec
 
 
@@ -53,7 +54,7 @@ class FollowerAgent:
         self._times: list[float] = []
 
     def reset(self, observation_space: gym.Space, action_space: gym.Space, info: dict[str, Any]) -> None:
-        self.scale = ActionScale.from_info(info)
+        self.scale = action_scale_for(action_space, info)
         self.returning = False
         self._times = []
 
