@@ -8,15 +8,15 @@ device: cpu
 env: null
 train:
   total_timesteps: 200000     # default budget [env steps]
-  n_envs: 1
+  n_envs: 4                   # DummyVecEnv; one gradient step per 4 env steps (replay ratio 1/4)
   learning_rate: 3.0e-4
   buffer_size: 200000
   learning_starts: 1000
   batch_size: 256
   tau: 0.005
   gamma: 0.99
-  train_freq: 1
-  gradient_steps: 1
+  train_freq: 1               # [vec-env steps] = 4 transitions with n_envs 4
+  gradient_steps: 1           # benchmarks/rl_speed.py idle machine: 225 steps/s, 2e5 steps in ~15 min (1,1,1: 69/s, 49 min)
   ent_coef: auto
   net_arch: [256, 256]
   torch_threads: 1
