@@ -17,9 +17,9 @@ from __future__ import annotations
 
 from av_mpc_env.action_scale import ActionScale
 from av_mpc_env.config import ConfigError
-from av_mpc_env.env_config import ScenarioConfig, load_scenario_config
+from av_mpc_env.env_config import ScenarioConfig
 from av_mpc_env.metrics import METRIC_NAMES, TRACE_FIELDS
-from av_mpc_env.registry import env_id, register_builtins, register_scenario, scenario_names
+from av_mpc_env.registry import env_id, load_scenario_config, register_builtins, register_scenario, scenario_names
 from av_mpc_env.resources import config_path
 from av_mpc_env.scene import SceneView
 

@@ -3,17 +3,15 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import TYPE_CHECKING
 
 import numpy as np
 from gymnasium import spaces
+from highway_env.envs.common.abstract import AbstractEnv
 from highway_env.envs.common.action import ActionType
 
 from av_mpc_env.action_scale import ActionScale
+from av_mpc_env.env_config import ActionConfig
 from av_mpc_env.vehicles import LaggedVehicle
-
-if TYPE_CHECKING:
-    from av_mpc_env.scenarios.base import ScenarioEnv
 
 
 class LongitudinalLateralAction(ActionType):
@@ -21,11 +19,13 @@ class LongitudinalLateralAction(ActionType):
 
     The normalized action is clipped to [-1, 1], scaled to physical commands and stored on the
     ego, whose actuators realise them during the following simulation steps.
+
+    :param env: the env whose ``vehicle`` (the ego) receives the commands.
+    :param a: the scenario's action settings.
     """
 
-    def __init__(self, env: ScenarioEnv, **kwargs: object) -> None:
+    def __init__(self, env: AbstractEnv, a: ActionConfig, **kwargs: object) -> None:
         super().__init__(env)
-        a = env.cfg.action
         lon_range = a.accel_range_mps2 if a.mode == "acceleration" else a.speed_range_mps
         self.scale = ActionScale(
             mode=a.mode,

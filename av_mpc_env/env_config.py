@@ -10,13 +10,12 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 from highway_env.vehicle.kinematics import Vehicle
 
 from av_mpc_env.actuators import ActuatorConfig, SteeringConfig
-from av_mpc_env.config import ConfigError, deep_merge, from_dict, spec, to_dict
+from av_mpc_env.config import ConfigError, from_dict, spec, to_dict
 from av_mpc_env.vehicles import AccelSegment, LaneChange
 
 #: Lanes start behind the ego so that vehicles approaching from behind are on the road [m].
@@ -194,7 +193,11 @@ class ScenarioConfig:
     simulation_frequency: int = spec(50, lo=1, hi=1000, doc="[Hz]")
     policy_frequency: int = spec(10, lo=1, hi=1000, doc="[Hz], must divide simulation_frequency")
     duration_s: float = spec(30.0, lo=0.0, lo_open=True, hi=3600.0)
-    event_time_s: float = spec(0.0, lo=0.0, doc="start of the event for overshoot/oscillation")
+    event_time_s: float = spec(0.0, lo=0.0, doc="start of the event for overshoot/oscillation [s]")
+    event_time_from: str | None = spec(
+        None, doc="dotted key of the config value that is the event time, e.g. vehicles.0.lane_changes.0.t_s "
+        "(follows the randomized draw); no such list item or a null value falls back to event_time_s"
+    )
     road: RoadConfig = field(default_factory=RoadConfig)
     stop_line: StopLineConfig = field(default_factory=StopLineConfig)
     ego: EgoConfig = field(default_factory=EgoConfig)
@@ -225,7 +228,57 @@ class ScenarioConfig:
                 f"{where}.ego.actuator.model: 'velocity_tracking' needs action.mode 'velocity'"
             )
         self._check_geometry(where)
+        self._check_event_time_from(where)
         self._check_randomization(where)
+
+    def _check_event_time_from(self, where: str) -> None:
+        try:
+            value = self._event_time_value()
+        except ConfigError as exc:
+            raise ConfigError(f"{where}.event_time_from: {exc}") from None
+        if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))):
+            raise ConfigError(
+                f"{where}.event_time_from: {self.event_time_from!r} is {value!r}; it must name a time in seconds "
+                "(e.g. vehicles.0.lane_changes.0.t_s, vehicles.0.timeline.0.t_s, stop_line.green_after_s)"
+            )
+
+    def _event_time_value(self) -> Any:
+        """The value at ``event_time_from``; None when unset, null, or past the end of a list
+        (e.g. ``vehicles: []``: no such event). A key that is not a config key raises."""
+        if self.event_time_from is None:
+            return None
+        node: Any = to_dict(self)
+        for part in self.event_time_from.split("."):
+            if isinstance(node, list):
+                if not part.isdigit():
+                    raise ConfigError(f"key {self.event_time_from!r}: {part!r} is not a list index")
+                if int(part) >= len(node):
+                    return None
+                node = node[int(part)]
+            elif isinstance(node, dict) and part in node:
+                node = node[part]
+            else:
+                known = sorted(node) if isinstance(node, dict) else []
+                raise ConfigError(f"key {self.event_time_from!r}: {part!r} not found; known: {known}")
+        return node
+
+    @property
+    def event_start_s(self) -> float:
+        """When the scenario's event starts [s] (overshoot and oscillation are measured after
+        it): the value at ``event_time_from`` if there is one, else ``event_time_s``."""
+        value = self._event_time_value()
+        return self.event_time_s if value is None else float(value)
+
+    @property
+    def target_lane(self) -> int:
+        """The lane the ego is asked to drive in: ``task.target_lane``, else its initial lane."""
+        return self.ego.lane if self.task.target_lane is None else self.task.target_lane
+
+    @property
+    def desired_speed_mps(self) -> float:
+        """The cruise speed asked for [m/s]: ``task.desired_speed_mps``, else the speed limit."""
+        t = self.task
+        return self.road.speed_limit_mps if t.desired_speed_mps is None else t.desired_speed_mps
 
     def _check_geometry(self, where: str) -> None:
         """The ego and vehicles on the road and apart at reset; placeable traffic."""
@@ -296,27 +349,6 @@ class ScenarioConfig:
 
 def _divisors(n: int) -> list[int]:
     return [d for d in range(1, n + 1) if n % d == 0]
-
-
-def load_scenario_config(name: str, overrides: dict[str, Any] | None = None) -> ScenarioConfig:
-    """The validated config of scenario ``name``: its registered YAML merged with ``overrides``.
-
-    ``name`` is a registered scenario (:mod:`av_mpc_env.registry`) or a path to a scenario
-    YAML file (registered on first use).
-    """
-    from av_mpc_env.registry import resolve_scenario, scenario_entry  # noqa: PLC0415
-
-    entry = scenario_entry(resolve_scenario(name)[0])
-    if not isinstance(overrides, (dict, type(None))):
-        raise ConfigError(f"config: expected a mapping of overrides, got {type(overrides).__name__} {overrides!r}")
-    merged = deep_merge(entry.data, overrides or {})
-    if merged.get("scenario", entry.name) != entry.name:
-        raise ConfigError(
-            f"{Path(entry.source).name}.scenario: {merged['scenario']!r} does not match the scenario "
-            f"{entry.name!r} it configures; drop the key or make it {entry.name!r}"
-        )
-    merged["scenario"] = entry.name
-    return from_dict(ScenarioConfig, merged, where=Path(entry.source).name)
 
 
 def set_dotted(data: dict[str, Any], key: str, value: Any) -> None:

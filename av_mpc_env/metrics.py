@@ -34,6 +34,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from av_mpc_env.env_config import MetricsConfig
+from av_mpc_env.road import ScenarioRoad
+from av_mpc_env.vehicles import LaggedVehicle
 
 METRIC_NAMES: tuple[str, ...] = (
     "collision",
@@ -132,6 +134,27 @@ class MetricsRecorder:
         self._collision = self._collision or collision
         self._off_road = self._off_road or off_road
         self._n += 1
+
+    def record_road(self, road: ScenarioRoad, ego: LaggedVehicle) -> None:
+        """Add one simulation step: the state of ``ego`` on ``road`` now (gaps, stop line, collision)."""
+        front_gap, front_close, rear_gap, rear_close = road.gaps(ego)
+        self.record(
+            StepSample(
+                x_m=float(ego.position[0]),
+                y_m=float(ego.position[1]),
+                speed_mps=float(ego.speed),
+                accel_mps2=float(ego.accel_mps2),
+                command=float(ego.actuator.command),
+                front_gap_m=front_gap,
+                front_closing_mps=front_close,
+                rear_gap_m=rear_gap,
+                rear_closing_mps=rear_close,
+                stop_line_overrun_m=road.stop_line_overrun_m(ego),
+            ),
+            collision=bool(ego.crashed),
+            stop_line_x_m=road.red_stop_line_x_m,
+            off_road=road.off_road(ego),
+        )
 
     @property
     def n_samples(self) -> int:

@@ -8,22 +8,24 @@
 * :class:`BothObservation` - ``Dict(kinematics=..., scene=...)``, so one evaluation run can
   serve agents that need either.
 
-The env provides the physical state (``vehicle``, ``nearby_vehicles()``, ``lane_of()``,
-``lanes_table()``, ``task_row()``, ``light_red``); the observation types only arrange and scale it.
+Each observation is a function of the road (:class:`~av_mpc_env.road.ScenarioRoad`: lanes,
+vehicles, stop line, clock), the ego and the scenario config (:func:`scene_observation`,
+:func:`kinematics_observation`); the :class:`~highway_env.envs.common.observation.ObservationType`
+classes only hand the env's current road and ego to them, as highway-env's ``observe()`` takes
+no argument.
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 from gymnasium import spaces
+from highway_env.envs.common.abstract import AbstractEnv
 from highway_env.envs.common.observation import ObservationType
 
+from av_mpc_env.env_config import ScenarioConfig
+from av_mpc_env.road import ScenarioRoad
 from av_mpc_env.scene import EGO_FIELDS, VEHICLE_FIELDS
-
-if TYPE_CHECKING:
-    from av_mpc_env.scenarios.base import ScenarioEnv
+from av_mpc_env.vehicles import LaggedVehicle
 
 #: Ego block of the kinematics vector (scales in :meth:`KinematicsObservation.observe`).
 EGO_FEATURES: tuple[str, ...] = (
@@ -41,15 +43,19 @@ ACCEL_SCALE_MPS2 = 6.0
 
 
 class SceneObservation(ObservationType):
-    """Physical state Dict; see :mod:`av_mpc_env.scene` for keys and fields."""
+    """Physical state Dict; see :mod:`av_mpc_env.scene` for keys and fields.
 
-    def __init__(self, env: ScenarioEnv, **kwargs: object) -> None:
+    :param env: the env whose ``road`` and ``vehicle`` (the ego) are observed.
+    :param cfg: the episode's scenario config (spaces and perception settings).
+    """
+
+    def __init__(self, env: AbstractEnv, cfg: ScenarioConfig, **kwargs: object) -> None:
         super().__init__(env)
-        self.env: ScenarioEnv = env
+        self.cfg = cfg
 
     def space(self) -> spaces.Dict:
         """Finite physical bounds per field (a crash's deceleration fits in +-100 m/s^2)."""
-        cfg = self.env.cfg
+        cfg = self.cfg
         V, L = cfg.observation.vehicles_count, cfg.road.lanes
         x = (-2000.0, cfg.road.length_m + 2000.0)
         y = (-50.0, L * cfg.road.lane_width_m + 50.0)
@@ -73,39 +79,48 @@ class SceneObservation(ObservationType):
         )
 
     def observe(self) -> dict[str, np.ndarray]:
-        env = self.env
-        ego = env.vehicle
-        cfg = env.cfg
-        ego_row = np.array(
-            [
-                ego.position[0],
-                ego.position[1],
-                _wrap(ego.heading),
-                ego.speed,
-                ego.accel_mps2,
-                ego.steering_rad,
-                ego.yaw_rate_radps,
-                ego.actuator.command,
-                env.lane_of(ego.position[1]),
-                ego.LENGTH,
-                ego.WIDTH,
-            ],
-            dtype=np.float64,
-        )
-        vehicles = np.zeros((cfg.observation.vehicles_count, len(VEHICLE_FIELDS)))
-        for row, v in zip(vehicles, env.nearby_vehicles()):
-            row[:] = (1.0, v.position[0], v.position[1], _wrap(v.heading), v.speed,
-                      getattr(v, "accel_mps2", 0.0), env.lane_of(v.position[1]), v.LENGTH, v.WIDTH)
-        return {
-            "ego": ego_row,
-            "vehicles": vehicles,
-            "lanes": env.lanes_table(),
-            "stop_line": np.array(
-                [float(cfg.stop_line.enabled), cfg.stop_line.x_m, float(env.light_red)], dtype=np.float64
-            ),
-            "task": np.array(env.task_row(), dtype=np.float64),
-            "time": np.array([env.time_s], dtype=np.float64),
-        }
+        return scene_observation(self.env.road, self.env.vehicle, self.cfg)
+
+
+def scene_observation(road: ScenarioRoad, ego: LaggedVehicle, cfg: ScenarioConfig) -> dict[str, np.ndarray]:
+    """The ``scene`` Dict (:mod:`av_mpc_env.scene`) of ``ego`` on ``road`` now."""
+    ego_row = np.array(
+        [
+            ego.position[0],
+            ego.position[1],
+            _wrap(ego.heading),
+            ego.speed,
+            ego.accel_mps2,
+            ego.steering_rad,
+            ego.yaw_rate_radps,
+            ego.actuator.command,
+            road.lane_of(ego.position[1]),
+            ego.LENGTH,
+            ego.WIDTH,
+        ],
+        dtype=np.float64,
+    )
+    obs_cfg = cfg.observation
+    vehicles = np.zeros((obs_cfg.vehicles_count, len(VEHICLE_FIELDS)))
+    for row, v in zip(vehicles, road.nearby_vehicles(ego, obs_cfg.perception_range_m, obs_cfg.vehicles_count)):
+        row[:] = (1.0, v.position[0], v.position[1], _wrap(v.heading), v.speed,
+                  getattr(v, "accel_mps2", 0.0), road.lane_of(v.position[1]), v.LENGTH, v.WIDTH)
+    stop_line = road.stop_line
+    return {
+        "ego": ego_row,
+        "vehicles": vehicles,
+        "lanes": road.lanes_table(),
+        "stop_line": np.array([float(stop_line.enabled), stop_line.x_m, float(road.light_red)], dtype=np.float64),
+        "task": np.array(task_row(cfg), dtype=np.float64),
+        "time": np.array([road.time_s], dtype=np.float64),
+    }
+
+
+def task_row(cfg: ScenarioConfig) -> tuple[float, float, float]:
+    """The ``task`` row (:data:`~av_mpc_env.scene.TASK_FIELDS`): target lane, return lane
+    (-1 if none), desired speed [m/s]."""
+    t = cfg.task
+    return (float(cfg.target_lane), -1.0 if t.return_lane is None else float(t.return_lane), cfg.desired_speed_mps)
 
 
 def _bounds(fields: tuple[str, ...], table: dict[str, tuple[float, float]]) -> tuple[np.ndarray, np.ndarray]:
@@ -122,60 +137,68 @@ def _wrap(angle_rad: float) -> float:
 
 
 class KinematicsObservation(ObservationType):
-    """Normalized flat vector of the ego and its nearest vehicles (front and behind)."""
+    """Normalized flat vector of the ego and its nearest vehicles (front and behind).
 
-    def __init__(self, env: ScenarioEnv, **kwargs: object) -> None:
+    :param env: the env whose ``road`` and ``vehicle`` (the ego) are observed.
+    :param cfg: the episode's scenario config (sizes, scales and perception settings).
+    """
+
+    def __init__(self, env: AbstractEnv, cfg: ScenarioConfig, **kwargs: object) -> None:
         super().__init__(env)
-        self.env: ScenarioEnv = env
+        self.cfg = cfg
 
     def space(self) -> spaces.Box:
-        n = len(EGO_FEATURES) + self.env.cfg.observation.vehicles_count * len(VEHICLE_FEATURES)
+        n = len(EGO_FEATURES) + self.cfg.observation.vehicles_count * len(VEHICLE_FEATURES)
         return spaces.Box(-1.0, 1.0, shape=(n,), dtype=np.float32)
 
     def observe(self) -> np.ndarray:
-        env, cfg = self.env, self.env.cfg
-        ego = env.vehicle
-        width = cfg.road.lane_width_m
-        rng = cfg.observation.perception_range_m
-        lane = env.lane_of(ego.position[1])
-        if cfg.stop_line.enabled and env.light_red:
-            stop = (cfg.stop_line.x_m - ego.position[0] - ego.LENGTH / 2) / rng
-        else:
-            stop = 1.0
-        ego_block = [
-            ego.speed / SPEED_SCALE_MPS,
-            ego.accel_mps2 / ACCEL_SCALE_MPS2,
-            (ego.position[1] - lane * width) / width,
-            ego.heading / (np.pi / 2),
-            stop,
-            float(env.light_red),
-            (env.target_lane - lane) / cfg.road.lanes,
-        ]
-        V = cfg.observation.vehicles_count
-        others = np.zeros((V, len(VEHICLE_FEATURES)))
-        ev = ego.velocity
-        y_scale = cfg.road.lanes * width
-        for row, v in zip(others, env.nearby_vehicles()):
-            vel = v.velocity
-            row[:] = (
-                1.0,
-                (v.position[0] - ego.position[0]) / rng,
-                (v.position[1] - ego.position[1]) / y_scale,
-                (vel[0] - ev[0]) / SPEED_SCALE_MPS,
-                (vel[1] - ev[1]) / SPEED_SCALE_MPS,
-                v.heading / (np.pi / 2),
-            )
-        obs = np.concatenate([np.asarray(ego_block), others.ravel()])
-        return np.clip(obs, -1.0, 1.0).astype(np.float32)
+        return kinematics_observation(self.env.road, self.env.vehicle, self.cfg)
+
+
+def kinematics_observation(road: ScenarioRoad, ego: LaggedVehicle, cfg: ScenarioConfig) -> np.ndarray:
+    """The kinematics vector (``EGO_FEATURES`` + ``vehicles_count`` x ``VEHICLE_FEATURES``,
+    float32 in [-1, 1]) of ``ego`` on ``road`` now."""
+    width = cfg.road.lane_width_m
+    rng = cfg.observation.perception_range_m
+    lane = road.lane_of(ego.position[1])
+    if road.stop_line.enabled and road.light_red:
+        stop = (road.stop_line.x_m - ego.position[0] - ego.LENGTH / 2) / rng
+    else:
+        stop = 1.0
+    ego_block = [
+        ego.speed / SPEED_SCALE_MPS,
+        ego.accel_mps2 / ACCEL_SCALE_MPS2,
+        (ego.position[1] - lane * width) / width,
+        ego.heading / (np.pi / 2),
+        stop,
+        float(road.light_red),
+        (cfg.target_lane - lane) / cfg.road.lanes,
+    ]
+    V = cfg.observation.vehicles_count
+    others = np.zeros((V, len(VEHICLE_FEATURES)))
+    ev = ego.velocity
+    y_scale = cfg.road.lanes * width
+    for row, v in zip(others, road.nearby_vehicles(ego, rng, V)):
+        vel = v.velocity
+        row[:] = (
+            1.0,
+            (v.position[0] - ego.position[0]) / rng,
+            (v.position[1] - ego.position[1]) / y_scale,
+            (vel[0] - ev[0]) / SPEED_SCALE_MPS,
+            (vel[1] - ev[1]) / SPEED_SCALE_MPS,
+            v.heading / (np.pi / 2),
+        )
+    obs = np.concatenate([np.asarray(ego_block), others.ravel()])
+    return np.clip(obs, -1.0, 1.0).astype(np.float32)
 
 
 class BothObservation(ObservationType):
     """``Dict(kinematics=..., scene=...)``."""
 
-    def __init__(self, env: ScenarioEnv, **kwargs: object) -> None:
+    def __init__(self, env: AbstractEnv, cfg: ScenarioConfig, **kwargs: object) -> None:
         super().__init__(env)
-        self.kinematics = KinematicsObservation(env)
-        self.scene = SceneObservation(env)
+        self.kinematics = KinematicsObservation(env, cfg)
+        self.scene = SceneObservation(env, cfg)
 
     def space(self) -> spaces.Dict:
         return spaces.Dict({"kinematics": self.kinematics.space(), "scene": self.scene.space()})

@@ -1,19 +1,19 @@
 """The one scenario registry: name -> YAML mapping (+ optional env class) -> gymnasium ids.
 
-A scenario is its YAML alone; a Python subclass of
-:class:`~av_mpc_env.scenarios.base.ScenarioEnv` is needed only for custom behaviour (e.g. the
-built-in ``cut-in`` measures overshoot from its first scripted lane change). Every registered
-scenario ``S`` gets the gymnasium ids ``av_mpc_env/S-v0`` and ``av_mpc_env/S-randomized-v0``.
+A scenario is its YAML alone, run by :class:`~av_mpc_env.scenarios.base.ScenarioEnv`; every
+built-in scenario is (the ``*.yaml`` files of the shipped ``configs/scenarios/``,
+:mod:`av_mpc_env.resources`). A subclass is needed only for custom Python behaviour and is
+given with ``cls=``. Every registered scenario ``S`` gets the gymnasium ids
+``av_mpc_env/S-v0`` and ``av_mpc_env/S-randomized-v0``; :func:`load_scenario_config` gives
+its validated config.
 
     import av_mpc_env
     name = av_mpc_env.register_scenario("my-merge.yaml")           # name from the file
     av_mpc_env.register_scenario({"road": {"lanes": 3}, ...}, "three-lanes")
     gym.make("av_mpc_env/my-merge-randomized-v0")
 
-The built-in scenarios are the ``*.yaml`` files of the shipped ``configs/scenarios/``
-(:mod:`av_mpc_env.resources`). A registered entry is picklable, so process and Ray workers
-re-register a scenario the parent registered from a file or a mapping
-(:func:`ensure_registered`).
+A registered entry is picklable, so process and Ray workers re-register a scenario the parent
+registered from a file or a mapping (:func:`ensure_registered`).
 """
 
 from __future__ import annotations
@@ -25,21 +25,15 @@ from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
+from highway_env.envs.common.abstract import AbstractEnv
 
-from av_mpc_env.config import ConfigError, from_dict, load_yaml
+from av_mpc_env.config import ConfigError, deep_merge, from_dict, load_yaml
+from av_mpc_env.env_config import ScenarioConfig
 from av_mpc_env.resources import config_path, yaml_stems
 
 NAMESPACE = "av_mpc_env"
+#: The env class of every scenario registered without ``cls=`` (all the built-in ones).
 GENERIC_ENTRY_POINT = "av_mpc_env.scenarios.base:ScenarioEnv"
-#: Built-in scenarios with custom Python behaviour (the others are their YAML alone).
-BUILTIN_CLASSES: dict[str, str] = {
-    "cut-in": "av_mpc_env.scenarios.cut_in:CutInEnv",
-    "stop-line": "av_mpc_env.scenarios.stop_line:StopLineEnv",
-    "leader-braking": "av_mpc_env.scenarios.leader_braking:LeaderBrakingEnv",
-    "lane-change": "av_mpc_env.scenarios.lane_change:LaneChangeEnv",
-    "rear-approach": "av_mpc_env.scenarios.rear_approach:RearApproachEnv",
-    "overtaking": "av_mpc_env.scenarios.overtaking:OvertakingEnv",
-}
 _YAML_SUFFIXES = (".yaml", ".yml")
 
 
@@ -127,8 +121,6 @@ def ensure_registered(entry: ScenarioEntry) -> None:
                 f"{entry.source} another name (its 'scenario:' key, or register_scenario(..., name=...))"
             )
         return
-    from av_mpc_env.env_config import ScenarioConfig  # noqa: PLC0415 - keeps the registry free of highway-env at import
-
     from_dict(ScenarioConfig, entry.data, where=Path(entry.source).name)  # fail at registration
     _SCENARIOS[entry.name] = entry
     for randomized in (False, True):
@@ -173,21 +165,37 @@ def _entry_point(cls: str | type | None) -> str:
         if ":" not in cls:
             raise ConfigError(f"cls: expected 'module:Class', got {cls!r}")
         return cls
-    from av_mpc_env.scenarios.base import ScenarioEnv  # noqa: PLC0415 - keeps the registry free of highway-env at import
-
-    if not (isinstance(cls, type) and issubclass(cls, ScenarioEnv)):
+    # The registry sits below the env in the import layers, so the check is structural: a
+    # highway-env env with the ScenarioEnv constructor's scenario name.
+    if not (isinstance(cls, type) and issubclass(cls, AbstractEnv) and hasattr(cls, "scenario_name")):
         raise ConfigError(f"cls: expected a ScenarioEnv subclass, got {cls!r}")
     return f"{cls.__module__}:{cls.__qualname__}"
 
 
 def register_builtins() -> None:
-    """Register every ``configs/scenarios/*.yaml`` (the shipped scenarios)."""
-    stems = yaml_stems("scenarios")
-    for stem in [s for s in BUILTIN_CLASSES if s in stems] + [s for s in stems if s not in BUILTIN_CLASSES]:
+    """Register every ``configs/scenarios/*.yaml`` (the shipped scenarios), in name order."""
+    for stem in yaml_stems("scenarios"):
         if stem in _SCENARIOS:
             continue
         src = config_path("scenarios", f"{stem}.yaml")
-        data = load_yaml(src)
-        entry = ScenarioEntry(stem, {**data, "scenario": stem}, str(src),
-                              BUILTIN_CLASSES.get(stem, GENERIC_ENTRY_POINT), builtin=True)
+        entry = ScenarioEntry(stem, {**load_yaml(src), "scenario": stem}, str(src), builtin=True)
         ensure_registered(entry)
+
+
+def load_scenario_config(name: str, overrides: dict[str, Any] | None = None) -> ScenarioConfig:
+    """The validated config of scenario ``name``: its registered YAML merged with ``overrides``.
+
+    ``name`` is a registered scenario or a path to a scenario YAML file (registered on first
+    use, :func:`resolve_scenario`).
+    """
+    entry = scenario_entry(resolve_scenario(name)[0])
+    if not isinstance(overrides, (dict, type(None))):
+        raise ConfigError(f"config: expected a mapping of overrides, got {type(overrides).__name__} {overrides!r}")
+    merged = deep_merge(entry.data, overrides or {})
+    if merged.get("scenario", entry.name) != entry.name:
+        raise ConfigError(
+            f"{Path(entry.source).name}.scenario: {merged['scenario']!r} does not match the scenario "
+            f"{entry.name!r} it configures; drop the key or make it {entry.name!r}"
+        )
+    merged["scenario"] = entry.name
+    return from_dict(ScenarioConfig, merged, where=Path(entry.source).name)

@@ -2,13 +2,10 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import pygame
 from highway_env.envs.common.graphics import EnvViewer
 
-if TYPE_CHECKING:
-    from av_mpc_env.scenarios.base import ScenarioEnv
+from av_mpc_env.road import ScenarioRoad
 
 RED = (220, 30, 30)
 GREEN = (30, 180, 60)
@@ -17,23 +14,19 @@ WHITE = (250, 250, 250)
 
 class ScenarioViewer(EnvViewer):
     """Draws the road and vehicles (highway-env), then the stop line across every lane and a
-    traffic light beside the road, red or green with the light state."""
-
-    def __init__(self, env: ScenarioEnv) -> None:
-        super().__init__(env)
-        self.scenario_env = env
+    traffic light beside the road, red or green with the light state, all read from the env's
+    :class:`~av_mpc_env.road.ScenarioRoad`."""
 
     def display(self) -> None:
         super().display()
-        env = self.scenario_env
-        s = env.cfg.stop_line
+        road: ScenarioRoad = self.env.road
+        s = road.stop_line
         if not self.enabled or not s.enabled:
             return
-        road = env.cfg.road
         surface = self.sim_surface
-        color = RED if env.light_red else GREEN
-        y_top = -road.lane_width_m / 2
-        y_bottom = (road.lanes - 0.5) * road.lane_width_m
+        color = RED if road.light_red else GREEN
+        y_top = -road.config.lane_width_m / 2
+        y_bottom = (road.config.lanes - 0.5) * road.config.lane_width_m
         x0, y0 = surface.pos2pix(s.x_m, y_top)
         _, y1 = surface.pos2pix(s.x_m, y_bottom)
         width_px = max(surface.pix(0.6), 3)

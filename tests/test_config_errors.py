@@ -15,7 +15,7 @@ def _make(**config) -> gym.Env:
 
 
 def test_unknown_scenario_lists_the_available_ones() -> None:
-    with pytest.raises(ConfigError, match="available: cut-in, stop-line"):
+    with pytest.raises(ConfigError, match="available: cut-in, lane-change, leader-braking"):
         av_mpc_env.env_id("cut_inn")
     with pytest.raises(gym.error.Error):
         gym.make("av_mpc_env/cut_inn-v0")

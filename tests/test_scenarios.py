@@ -87,7 +87,7 @@ def test_cut_in_needs_more_than_comfort_and_less_than_hard_braking() -> None:
         base = env.unwrapped
         obs, _ = env.reset(seed=seed)
         policy = cc_policy(env)
-        while np.isnan(base.gaps()[0]):
+        while np.isnan(base.road.gaps(base.vehicle)[0]):
             obs, *_ = env.step(policy(obs))
         ego, cut_in = base.vehicle, base.cfg.vehicles[0]
         room = (cut_in.stop_at_x_m - 5.0 - 5.0) - (ego.position[0] + ego.LENGTH / 2)

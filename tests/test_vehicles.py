@@ -52,7 +52,7 @@ def test_scripted_cut_in_completes_its_lane_change() -> None:
     cut_in = base.road.vehicles[1]
     while base.time_s < 16.0:
         env.step(hold if base.time_s < 9 else base.action_scale.to_action(-6.0, 0.0))
-    assert base.lane_of(cut_in.position[1]) == 0
+    assert base.road.lane_of(cut_in.position[1]) == 0
     assert abs(cut_in.position[1]) < 0.2  # centred in the ego lane
     assert abs(cut_in.heading) < 0.02
 

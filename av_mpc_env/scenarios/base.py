@@ -1,13 +1,17 @@
-"""The shared base env of every scenario, on highway-env's ``AbstractEnv``.
+"""The env of every scenario, on highway-env's ``AbstractEnv``: :class:`ScenarioEnv`.
 
-A scenario is a YAML file (registered in :mod:`av_mpc_env.registry`) plus, only where needed,
-a subclass that overrides a small method (``_create_vehicles``, ``_event_time_s``, ...). The
-base class:
+A scenario is a YAML file (registered in :mod:`av_mpc_env.registry`); this class runs any of
+them. It builds the episode and keeps the gymnasium step/reset contract; what is measured on
+the road lives elsewhere and takes the road and the ego as input: geometry, gaps, perception
+and the stop light in :class:`~av_mpc_env.road.ScenarioRoad`, observations in
+:mod:`av_mpc_env.observations`, metrics in :mod:`av_mpc_env.metrics`, the reward in
+:mod:`av_mpc_env.rewards`, drawing in :mod:`av_mpc_env.rendering`. The class:
 
 * validates the config (:mod:`av_mpc_env.env_config`) and draws the randomized variant from
   the env's seeded RNG at every reset;
-* builds a straight multi-lane road, the ego (:class:`~av_mpc_env.vehicles.LaggedVehicle`),
-  the scripted vehicles and optional IDM/MOBIL background traffic;
+* builds the road (:class:`~av_mpc_env.road.ScenarioRoad`), the ego
+  (:class:`~av_mpc_env.vehicles.LaggedVehicle`), the scripted vehicles and optional IDM/MOBIL
+  background traffic;
 * steps the simulation at ``simulation_frequency`` with decisions every
   ``simulation_frequency / policy_frequency`` frames, counting time in integer steps;
 * feeds a :class:`~av_mpc_env.metrics.MetricsRecorder` every simulation step and puts
@@ -23,23 +27,23 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import math
 from typing import Any
 
 import numpy as np
 from highway_env.envs.common.abstract import AbstractEnv
 from highway_env.envs.common.observation import KinematicObservation
-from highway_env.road.lane import LineType, StraightLane
-from highway_env.road.road import Road, RoadNetwork
 
 from av_mpc_env.action_scale import ActionScale
 from av_mpc_env.actions import LongitudinalLateralAction
 from av_mpc_env.actuators import SteeringActuator, make_actuator
 from av_mpc_env.config import ConfigError, deep_merge, from_dict, to_dict
-from av_mpc_env.env_config import ROAD_END_MARGIN_M, ROAD_START_X_M, ScenarioConfig, load_scenario_config, set_dotted
-from av_mpc_env.metrics import MetricsRecorder, StepSample, band_distance
+from av_mpc_env.env_config import ROAD_END_MARGIN_M, ScenarioConfig, set_dotted
+from av_mpc_env.metrics import MetricsRecorder
 from av_mpc_env.observations import BothObservation, KinematicsObservation, SceneObservation
+from av_mpc_env.registry import load_scenario_config
 from av_mpc_env.rendering import ScenarioViewer
+from av_mpc_env.rewards import reward_terms, total_reward
+from av_mpc_env.road import ScenarioRoad
 from av_mpc_env.vehicles import LaggedIDMVehicle, LaggedVehicle, ScriptedVehicle
 
 _SCENARIO_KEYS = frozenset(f.name for f in dataclasses.fields(ScenarioConfig))
@@ -54,30 +58,15 @@ _LIVE_KEYS = frozenset({"show_trajectories", "render_agent", "offscreen_renderin
                         "real_time_rendering"})
 
 
-class StraightRoadNetwork(RoadNetwork):
-    """Parallel straight lanes ``("a", "b", i)``: the closest lane follows from y in O(1).
-
-    highway-env searches every lane of the network for every vehicle at every simulation step;
-    on a straight road that search is a rounding.
-    """
-
-    def __init__(self, lanes: int, lane_width_m: float) -> None:
-        super().__init__()
-        self.n_lanes, self.lane_width_m = lanes, lane_width_m
-
-    def get_closest_lane_index(self, position: np.ndarray, heading: float | None = None) -> tuple:
-        lane = int(min(max(round(position[1] / self.lane_width_m), 0), self.n_lanes - 1))
-        return ("a", "b", lane)
-
-
 class ScenarioEnv(AbstractEnv):
-    """Base of the av_mpc_env scenarios: any registered scenario YAML runs on this class.
+    """The env of every registered scenario (``scenario=`` names it; the gymnasium ids pass it).
 
-    Subclasses for custom behaviour set :attr:`scenario_name` (or take ``scenario=``).
+    A subclass for custom behaviour may set :attr:`scenario_name` as its default scenario.
     """
 
     scenario_name: str = ""  # the class default; an instance may take scenario= instead
     viewer: ScenarioViewer | None  # None from AbstractEnv.__init__ until render()
+    road: ScenarioRoad  # None from AbstractEnv.__init__ until the first reset builds it
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}  # noqa: RUF012 - gymnasium.Env declares it so
 
     def __init__(
@@ -102,7 +91,6 @@ class ScenarioEnv(AbstractEnv):
             self._overrides["randomized"] = randomized
         self.base_cfg = load_scenario_config(self.scenario_name, self._overrides)
         self.cfg = self.base_cfg
-        self.sim_steps = 0
         self.decision_steps = 0
         self.recorder: MetricsRecorder | None = None
         self._episode_over = False
@@ -200,14 +188,14 @@ class ScenarioEnv(AbstractEnv):
         return self.recorder.trace()
 
     def define_spaces(self) -> None:
-        self.action_type = LongitudinalLateralAction(self)
+        self.action_type = LongitudinalLateralAction(self, self.cfg.action)
         obs_type = self.cfg.observation.type
         if obs_type == "scene":
-            self.observation_type = SceneObservation(self)
+            self.observation_type = SceneObservation(self, self.cfg)
         elif obs_type == "kinematics":
-            self.observation_type = KinematicsObservation(self)
+            self.observation_type = KinematicsObservation(self, self.cfg)
         elif obs_type == "both":
-            self.observation_type = BothObservation(self)
+            self.observation_type = BothObservation(self, self.cfg)
         else:  # highway-env's own pandas observation, for speed comparisons
             self.observation_type = KinematicObservation(
                 self, vehicles_count=self.cfg.observation.vehicles_count, see_behind=True
@@ -223,9 +211,9 @@ class ScenarioEnv(AbstractEnv):
     # ------------------------------------------------------------------ episode set-up
     def _reset(self) -> None:
         self.cfg = self._draw_config()
-        self.sim_steps = self.decision_steps = 0
+        self.decision_steps = 0
         self._episode_over = False
-        self._create_road()
+        self.road = ScenarioRoad(self.cfg.road, self.cfg.stop_line, self.cfg.simulation_frequency, self.np_random)
         self._create_ego()
         self._create_vehicles()
         self._create_traffic()
@@ -233,9 +221,9 @@ class ScenarioEnv(AbstractEnv):
             self.cfg.metrics,
             dt_s=1.0 / self.cfg.simulation_frequency,
             max_steps=self.cfg.max_decisions * self.cfg.frames_per_decision,
-            event_time_s=self._event_time_s(),
+            event_time_s=self.cfg.event_start_s,
         )
-        self._record_step()
+        self.recorder.record_road(self.road, self.vehicle)
 
     def _draw_config(self) -> ScenarioConfig:
         """The base config, or in the randomized variant one draw of its ranges."""
@@ -248,33 +236,13 @@ class ScenarioEnv(AbstractEnv):
             set_dotted(data, r.key, int(round(value)) if r.integer else float(value))
         return from_dict(ScenarioConfig, data, where=f"{base.scenario} (randomized draw)")
 
-    def _create_road(self) -> None:
-        c = self.cfg.road
-        net = StraightRoadNetwork(c.lanes, c.lane_width_m)
-        for i in range(c.lanes):
-            left = LineType.CONTINUOUS_LINE if i == 0 else LineType.STRIPED
-            right = LineType.CONTINUOUS_LINE if i == c.lanes - 1 else LineType.NONE
-            y = i * c.lane_width_m
-            net.add_lane(
-                "a",
-                "b",
-                StraightLane(
-                    [ROAD_START_X_M, y],
-                    [c.length_m, y],
-                    width=c.lane_width_m,
-                    line_types=(left, right),
-                    speed_limit=c.speed_limit_mps,
-                ),
-            )
-        self.road = Road(network=net, np_random=self.np_random, record_history=False)
-
     def _create_ego(self) -> None:
         c = self.cfg
         dt = 1.0 / c.simulation_frequency
-        lane_keeping = None if c.action.lateral else ("a", "b", self.target_lane_of(c))
+        lane_keeping = None if c.action.lateral else self.road.lane_index(c.target_lane)
         ego = LaggedVehicle(
             self.road,
-            np.array([c.ego.x_m, c.ego.lane * c.road.lane_width_m], dtype=np.float64),
+            np.array([c.ego.x_m, self.road.lane_center_y_m(c.ego.lane)], dtype=np.float64),
             heading=0.0,
             speed=c.ego.speed_mps,
             actuator=make_actuator(c.ego.actuator, dt, c.action.mode),
@@ -290,13 +258,12 @@ class ScenarioEnv(AbstractEnv):
         c = self.cfg
         dt = 1.0 / c.simulation_frequency
         for spec in c.vehicles:
-            lane_index = ("a", "b", spec.lane)
             v = ScriptedVehicle(
                 self.road,
-                np.array([spec.x_m, spec.lane * c.road.lane_width_m], dtype=np.float64),
+                np.array([spec.x_m, self.road.lane_center_y_m(spec.lane)], dtype=np.float64),
                 heading=0.0,
                 speed=spec.speed_mps,
-                lane_index=lane_index,
+                lane_index=self.road.lane_index(spec.lane),
                 timeline=spec.timeline,
                 lane_changes=spec.lane_changes,
                 actuator=make_actuator(spec.actuator, dt, "acceleration"),
@@ -331,10 +298,6 @@ class ScenarioEnv(AbstractEnv):
                 f"{list(t.x_range_m)} with min_spacing_m {t.min_spacing_m}; lower the count or widen the range"
             )
 
-    def _event_time_s(self) -> float:
-        """When the scenario's event starts (overshoot and oscillation are measured after it)."""
-        return self.cfg.event_time_s
-
     # ------------------------------------------------------------------ stepping
     def step(self, action: np.ndarray) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         if self.recorder is None:
@@ -349,9 +312,8 @@ class ScenarioEnv(AbstractEnv):
         dt = 1.0 / self.cfg.simulation_frequency
         for frame in range(frames):
             self.road.act()
-            self.road.step(dt)
-            self.sim_steps += 1
-            self._record_step()
+            self.road.step(dt)  # counts the step: road.sim_steps
+            self.recorder.record_road(self.road, self.vehicle)
             if frame < frames - 1:
                 self._automatic_rendering()
         self.decision_steps += 1
@@ -370,152 +332,29 @@ class ScenarioEnv(AbstractEnv):
             self.render()
         return obs, reward, terminated, truncated, info
 
-    def _record_step(self) -> None:
-        assert self.recorder is not None, "step() checks reset() was called"
-        ego = self.vehicle
-        front_gap, front_close, rear_gap, rear_close = self.gaps()
-        stop_x = self.cfg.stop_line.x_m if self.cfg.stop_line.enabled and self.light_red else math.nan
-        self.recorder.record(
-            StepSample(
-                x_m=float(ego.position[0]),
-                y_m=float(ego.position[1]),
-                speed_mps=float(ego.speed),
-                accel_mps2=float(ego.accel_mps2),
-                command=float(ego.actuator.command),
-                front_gap_m=front_gap,
-                front_closing_mps=front_close,
-                rear_gap_m=rear_gap,
-                rear_closing_mps=rear_close,
-                stop_line_overrun_m=self.stop_line_overrun_m,
-            ),
-            collision=bool(ego.crashed),
-            stop_line_x_m=stop_x,
-            off_road=self.off_road,
-        )
+    # ------------------------------------------------------------------ clock
+    @property
+    def sim_steps(self) -> int:
+        """Simulation steps since the reset (the road's clock; 0 before the first reset)."""
+        return 0 if self.road is None else self.road.sim_steps
 
-    # ------------------------------------------------------------------ state helpers
     @property
     def time_s(self) -> float:
         """Elapsed simulated time [s], from the integer step count."""
         return self.sim_steps / self.cfg.simulation_frequency
 
-    @property
-    def light_red(self) -> bool:
-        s = self.cfg.stop_line
-        if not s.enabled or not s.red:
-            return False
-        return s.green_after_s is None or self.time_s < s.green_after_s - 1e-9
-
-    @property
-    def stop_line_overrun_m(self) -> float:
-        """How far the ego's front bumper is past the stop line while it is red [m], else 0."""
-        s = self.cfg.stop_line
-        if not (s.enabled and self.light_red):
-            return 0.0
-        ego = self.vehicle
-        return max(0.0, float(ego.position[0]) + ego.LENGTH / 2 - s.x_m)
-
-    @property
-    def target_lane(self) -> int:
-        return self.target_lane_of(self.cfg)
-
-    @staticmethod
-    def target_lane_of(cfg: ScenarioConfig) -> int:
-        return cfg.ego.lane if cfg.task.target_lane is None else cfg.task.target_lane
-
-    def task_row(self) -> tuple[float, float, float]:
-        t = self.cfg.task
-        desired = self.cfg.road.speed_limit_mps if t.desired_speed_mps is None else t.desired_speed_mps
-        return (float(self.target_lane), -1.0 if t.return_lane is None else float(t.return_lane), desired)
-
-    def lane_of(self, y_m: float) -> int:
-        w, n = self.cfg.road.lane_width_m, self.cfg.road.lanes
-        return int(min(max(round(y_m / w), 0), n - 1))
-
-    def lanes_table(self) -> np.ndarray:
-        r = self.cfg.road
-        return np.array([[i * r.lane_width_m, r.lane_width_m, r.speed_limit_mps] for i in range(r.lanes)])
-
-    def nearby_vehicles(self) -> list:
-        """Other vehicles within the perception range, nearest first."""
-        ego = self.vehicle
-        rng = self.cfg.observation.perception_range_m
-        others = [
-            (math.hypot(v.position[0] - ego.position[0], v.position[1] - ego.position[1]), i, v)
-            for i, v in enumerate(self.road.vehicles)
-            if v is not ego
-        ]
-        others = sorted(o for o in others if o[0] < rng)
-        return [v for _, _, v in others[: self.cfg.observation.vehicles_count]]
-
-    def gaps(self) -> tuple[float, float, float, float]:
-        """(front gap, closing speed to it, rear gap, closing speed of it) [m, m/s].
-
-        Bumper to bumper, to the nearest vehicle ahead / behind that overlaps the ego's lane
-        (its body reaches into the lane) or the ego's body laterally; NaN gap when there is none.
-        """
-        ego = self.vehicle
-        w = self.cfg.road.lane_width_m
-        lane_y = self.lane_of(ego.position[1]) * w
-        ex, ey = ego.position
-        front = rear = math.inf
-        front_v = rear_v = 0.0
-        for v in self.road.vehicles:
-            if v is ego:
-                continue
-            vx, vy = v.position
-            half_w = v.WIDTH / 2
-            if abs(vy - lane_y) >= w / 2 + half_w and abs(vy - ey) >= ego.WIDTH / 2 + half_w:
-                continue
-            dx = vx - ex
-            gap = abs(dx) - (ego.LENGTH + v.LENGTH) / 2
-            if dx >= 0 and gap < front:
-                front, front_v = gap, v.speed
-            elif dx < 0 and gap < rear:
-                rear, rear_v = gap, v.speed
-        f = (front, ego.speed - front_v) if front < math.inf else (math.nan, 0.0)
-        r = (rear, rear_v - ego.speed) if rear < math.inf else (math.nan, 0.0)
-        return f[0], f[1], r[0], r[1]
-
-    @property
-    def off_road(self) -> bool:
-        r = self.cfg.road
-        y = self.vehicle.position[1]
-        return y < -r.lane_width_m / 2 or y > (r.lanes - 0.5) * r.lane_width_m
-
     # ------------------------------------------------------------------ rewards, ends, info
     def _rewards(self, action: Any) -> dict[str, float]:
-        """Reward terms of the last decision step (see :class:`~av_mpc_env.env_config.RewardConfig`)."""
-        c = self.cfg
+        """Reward terms of the last decision step (:func:`~av_mpc_env.rewards.reward_terms`)."""
         assert self.recorder is not None, "step() checks reset() was called"
-        a = self.recorder.last("accel_mps2")
-        j = self.recorder.last("jerk_mps3")
-        desired = self.task_row()[2]
-        return {
-            "speed": min(self.vehicle.speed / max(desired, 1e-6), 1.0),
-            "collision": float(self.vehicle.crashed),
-            "comfort": band_distance(a, c.metrics.comfort_accel_mps2),
-            "jerk": band_distance(j, c.metrics.comfort_jerk_mps3),
-            "overrun": self.stop_line_overrun_m,
-            "offroad": float(self.off_road),
-            "lane": float(abs(self.lane_of(self.vehicle.position[1]) - self.target_lane)),
-        }
+        return reward_terms(self.road, self.vehicle, self.recorder, self.cfg)
 
     def _reward(self, action: Any) -> float:
-        w = self.cfg.reward
-        r = self._last_rewards = self._rewards(action)
-        return float(
-            w.speed * r["speed"]
-            - w.collision * r["collision"]
-            - w.comfort * r["comfort"]
-            - w.jerk * r["jerk"]
-            - w.overrun * r["overrun"]
-            - w.offroad * r["offroad"]
-            - w.lane * r["lane"]
-        )
+        self._last_rewards = self._rewards(action)
+        return total_reward(self._last_rewards, self.cfg.reward)
 
     def _is_terminated(self) -> bool:
-        return bool(self.vehicle.crashed or self.off_road)
+        return bool(self.vehicle.crashed or self.road.off_road(self.vehicle))
 
     def _is_truncated(self) -> bool:
         end_of_road = self.vehicle.position[0] > self.cfg.road.length_m - ROAD_END_MARGIN_M

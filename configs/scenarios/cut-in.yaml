@@ -9,6 +9,7 @@ scenario: cut-in
 simulation_frequency: 50
 policy_frequency: 10
 duration_s: 30.0
+event_time_from: vehicles.0.lane_changes.0.t_s    # overshoot/oscillation measured from the cut-in (follows the randomized draw)
 road: {lanes: 2, lane_width_m: 4.0, length_m: 600.0, speed_limit_mps: 11.11}
 stop_line: {enabled: true, x_m: 180.0, red: true, green_after_s: null}
 ego:

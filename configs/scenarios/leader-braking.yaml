@@ -4,6 +4,7 @@ scenario: leader-braking
 simulation_frequency: 50
 policy_frequency: 10
 duration_s: 20.0
+event_time_from: vehicles.0.timeline.0.t_s    # overshoot/oscillation measured from the leader's braking (follows the randomized draw)
 road: {lanes: 2, lane_width_m: 4.0, length_m: 1000.0, speed_limit_mps: 25.0}
 ego:
   lane: 0

@@ -4,6 +4,7 @@ scenario: stop-line
 simulation_frequency: 50
 policy_frequency: 10
 duration_s: 40.0
+event_time_from: stop_line.green_after_s    # overshoot/oscillation measured from the switch to green (the re-acceleration)
 road: {lanes: 2, lane_width_m: 4.0, length_m: 800.0, speed_limit_mps: 11.11}
 stop_line: {enabled: true, x_m: 150.0, red: true, green_after_s: 25.0}
 ego:

@@ -6,7 +6,7 @@ scenario: double-cut-in
 simulation_frequency: 50
 policy_frequency: 10
 duration_s: 20.0
-event_time_s: 4.0                              # overshoot/oscillation measured from the first cut-in
+event_time_from: vehicles.0.lane_changes.0.t_s  # overshoot/oscillation measured from the first cut-in (its drawn time)
 road: {lanes: 2, lane_width_m: 4.0, length_m: 1000.0, speed_limit_mps: 25.0}
 ego:
   lane: 0
