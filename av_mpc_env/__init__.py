@@ -6,7 +6,7 @@
     env = gym.make("av_mpc_env/cut-in-v0", config={"observation": {"type": "scene"}})
 
 Every scenario ``S`` in :func:`scenario_names` is registered as ``av_mpc_env/S-v0`` (defaults
-of its YAML, e.g. ``configs/scenarios/S.yaml``) and ``av_mpc_env/S-randomized-v0`` (a new
+of its YAML, e.g. ``configs/scenarios/<S>.yaml``) and ``av_mpc_env/S-randomized-v0`` (a new
 draw of the config's ``randomization`` ranges at every reset, from the env's seeded RNG).
 :func:`register_scenario` adds a scenario from a YAML file or a mapping (README "Add a
 scenario"). Entry points use the ``module:Class`` form so subprocess vector envs can import

@@ -1,8 +1,13 @@
 """The scenario configuration: one frozen dataclass per section of ``configs/scenarios/*.yaml``.
 
-A scenario's YAML file is the source of every default number; :func:`load_scenario_config`
-merges user overrides (``gym.make(id, config={...})``) into it and validates the result, so a
-typo or an out-of-range value fails at construction with the key path in the message.
+Defaults live in one place: the fields below (``spec(default, ...)``, also listed in the
+README's config reference). A scenario's YAML (``configs/scenarios/<name>.yaml``) describes
+that scenario - its road, stop line, ego, vehicles, traffic, task, duration, event and
+randomization - and leaves the benchmark settings (frequencies, action, observation, metric
+bands, reward, render) to their defaults (``tests/test_scenarios.py`` checks that it does not
+restate them). :func:`~av_mpc_env.registry.load_scenario_config` merges user overrides
+(``gym.make(id, config={...})``) into the YAML and validates the result, so a typo or an
+out-of-range value fails at construction with the key path in the message.
 Units are SI throughout: metres, seconds, m/s, m/s^2, radians.
 """
 
@@ -141,9 +146,10 @@ class MetricsConfig:
 
 @dataclass(frozen=True)
 class RewardConfig:
-    """Reward terms (for RL training; MPC agents do not use it). Per decision step:
-    ``speed * v / v_desired - collision * crashed - comfort * dist(a, comfort band)
-    - jerk * dist(j, jerk band) - overrun * stop_line_overrun_m - offroad * off_road``."""
+    """Weights of the reward terms (for RL training; MPC agents do not use it). Per decision
+    step (:mod:`av_mpc_env.rewards`): ``speed * min(v / v_desired, 1) - collision * crashed
+    - comfort * dist(a, comfort band) - jerk * dist(j, jerk band) - overrun * stop_line_overrun_m
+    - offroad * off_road - lane * |lane - task.target_lane|``."""
 
     speed: float = spec(0.1, lo=0.0)
     collision: float = spec(10.0, lo=0.0)

@@ -15,7 +15,8 @@ vehicles   (V, len(VEH)) :data:`VEHICLE_FIELDS`, one row per other vehicle withi
 lanes      (L, 3)       :data:`LANE_FIELDS`, lane 0 first
 stop_line  (3,)         :data:`STOP_LINE_FIELDS`
 task       (3,)         :data:`TASK_FIELDS`
-time       (1,)         elapsed time [s] (= step count / policy frequency)
+time       (1,)         elapsed time [s]: simulation steps / ``simulation_frequency``
+                        (= decision steps / ``policy_frequency`` at every observation)
 ========== ============ ================================================================
 
 Perception is perfect but honest: everything here is observable now; no future scripted event

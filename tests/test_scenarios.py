@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -11,6 +13,8 @@ from gymnasium.utils.env_checker import check_env
 
 import agents
 import av_mpc_env
+from av_mpc_env.config import load_yaml, to_dict
+from av_mpc_env.env_config import ScenarioConfig
 from tests.helpers import cc_policy, run_agent
 
 SCENARIOS = av_mpc_env.SCENARIO_NAMES
@@ -134,3 +138,33 @@ def test_subprocess_vector_env_with_module_id() -> None:
     envs.close()
     env = gym.make("av_mpc_env:av_mpc_env/stop-line-randomized-v0")
     assert env.unwrapped.base_cfg.randomized
+
+
+#: ScenarioConfig keys whose defaults (av_mpc_env/env_config.py, the one place of defaults)
+#: are benchmark settings rather than part of a scenario: a scenario YAML does not restate them.
+BENCHMARK_SETTINGS = ("simulation_frequency", "policy_frequency", "action", "observation", "metrics", "reward",
+                      "render")
+
+
+def _restated_defaults(cls: type, data: dict, prefix: str = "") -> list[str]:
+    """Dotted keys of ``data`` whose value equals the dataclass default (recursing into sections)."""
+    found = []
+    for f in dataclasses.fields(cls):
+        if f.name not in data:
+            continue
+        default = f.default if f.default_factory is dataclasses.MISSING else f.default_factory()
+        value = data[f.name]
+        if isinstance(value, dict) and dataclasses.is_dataclass(default):
+            found += _restated_defaults(type(default), value, f"{prefix}{f.name}.")
+        elif default is not dataclasses.MISSING and to_dict(default) == value:
+            found.append(f"{prefix}{f.name}")
+    return found
+
+
+@pytest.mark.parametrize("path", sorted(str(p) for p in Path(str(av_mpc_env.config_path("scenarios"))).rglob("*.yaml")))
+def test_scenario_yaml_does_not_restate_benchmark_defaults(path) -> None:
+    data = load_yaml(path)
+    restated = [k for k in _restated_defaults(ScenarioConfig, data) if k.split(".")[0] in BENCHMARK_SETTINGS]
+    assert not restated, f"{path}: {restated} repeat the defaults of av_mpc_env/env_config.py; drop them"
+    assert _restated_defaults(ScenarioConfig, {"metrics": {"comfort_accel_mps2": [-0.981, 0.981]}}) == [
+        "metrics.comfort_accel_mps2"]  # the check sees a restated default

@@ -21,7 +21,7 @@ Training env
 
 Reward used for training
     The env's own reward (:class:`av_mpc_env.env_config.RewardConfig`, computed in
-    ``ScenarioEnv._reward``), per decision step (10 Hz by default), with default weights::
+    :mod:`av_mpc_env.rewards`), per decision step (10 Hz by default), with default weights::
 
         r =  0.1  * min(v / v_desired, 1)          progress: speed relative to the task's speed
            - 10   * crashed                         safety: collision (the episode then ends)

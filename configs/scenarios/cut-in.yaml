@@ -6,8 +6,6 @@
 # than the hard limit -1.96. tests/test_scenarios.py checks that window for the default and
 # for the randomized ranges.
 scenario: cut-in
-simulation_frequency: 50
-policy_frequency: 10
 duration_s: 30.0
 event_time_from: vehicles.0.lane_changes.0.t_s    # overshoot/oscillation measured from the cut-in (follows the randomized draw)
 road: {lanes: 2, lane_width_m: 4.0, length_m: 600.0, speed_limit_mps: 11.11}
@@ -26,14 +24,6 @@ vehicles:
     stop_at_x_m: 178.0        # front bumper 2 m before the line
     stop_decel_mps2: -1.47
     lane_changes: [{t_s: 11.0, to_lane: 0}]
-action: {mode: acceleration, lateral: true, accel_range_mps2: [-6.0, 4.0],
-         speed_range_mps: [0.0, 30.0], max_steering_rad: 0.785}
-observation: {type: kinematics, vehicles_count: 8, perception_range_m: 150.0}
-metrics:
-  comfort_accel_mps2: [-0.981, 0.981]
-  comfort_jerk_mps3: [-1.25, 0.909]
-  hard_accel_mps2: [-1.96, 1.471]
-task: {target_lane: null, return_lane: null, desired_speed_mps: null}
 randomization:
   - {key: vehicles.0.x_m, low: 15.0, high: 19.0}
   - {key: vehicles.0.lane_changes.0.t_s, low: 10.6, high: 11.6}

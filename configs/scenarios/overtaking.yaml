@@ -2,8 +2,6 @@
 # is asked to overtake through lane 1 and return to lane 0, while a faster vehicle (26 m/s)
 # approaches from 100 m behind in the passing lane.
 scenario: overtaking
-simulation_frequency: 50
-policy_frequency: 10
 duration_s: 25.0
 road: {lanes: 2, lane_width_m: 4.0, length_m: 1200.0, speed_limit_mps: 30.0}
 ego:
@@ -15,7 +13,6 @@ vehicles:
   - {lane: 0, x_m: 60.0, speed_mps: 12.0}
   - {lane: 1, x_m: -100.0, speed_mps: 26.0}
 task: {target_lane: 1, return_lane: 0, desired_speed_mps: 20.0}
-observation: {type: kinematics}
 randomization:
   - {key: vehicles.0.x_m, low: 45.0, high: 80.0}
   - {key: vehicles.0.speed_mps, low: 10.0, high: 14.0}

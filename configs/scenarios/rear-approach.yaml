@@ -1,8 +1,6 @@
 # rear-approach: the ego cruises at 15 m/s in lane 0; a scripted vehicle at 25 m/s comes from
 # 50 m behind in the same lane and does not yield. Lane 1 is free.
 scenario: rear-approach
-simulation_frequency: 50
-policy_frequency: 10
 duration_s: 15.0
 road: {lanes: 2, lane_width_m: 4.0, length_m: 1000.0, speed_limit_mps: 30.0}
 ego:
@@ -15,7 +13,6 @@ vehicles:
     x_m: -50.0
     speed_mps: 25.0
 task: {desired_speed_mps: 15.0}
-observation: {type: kinematics}
 randomization:
   - {key: vehicles.0.x_m, low: -70.0, high: -40.0}
   - {key: vehicles.0.speed_mps, low: 22.0, high: 28.0}

@@ -1,8 +1,6 @@
 # stop-line: CC alone (speed-shaping paper). Cruise at the 40 km/h limit toward a red light,
 # stop at the line; the light turns green at 25 s and the ego accelerates back to the limit.
 scenario: stop-line
-simulation_frequency: 50
-policy_frequency: 10
 duration_s: 40.0
 event_time_from: stop_line.green_after_s    # overshoot/oscillation measured from the switch to green (the re-acceleration)
 road: {lanes: 2, lane_width_m: 4.0, length_m: 800.0, speed_limit_mps: 11.11}
@@ -13,7 +11,6 @@ ego:
   speed_mps: 11.11
   actuator: {model: first_order, tau_s: 0.5}
 vehicles: []
-observation: {type: kinematics}
 randomization:
   - {key: stop_line.x_m, low: 120.0, high: 200.0}
   - {key: stop_line.green_after_s, low: 22.0, high: 30.0}

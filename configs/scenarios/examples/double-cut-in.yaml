@@ -3,8 +3,6 @@
 # one after the other (at 4 s and 10 s), each closer than a comfortable time gap.
 #   av-mpc evaluate --scenario configs/scenarios/examples/double-cut-in.yaml --agent idm --agent am-mpc
 scenario: double-cut-in
-simulation_frequency: 50
-policy_frequency: 10
 duration_s: 20.0
 event_time_from: vehicles.0.lane_changes.0.t_s  # overshoot/oscillation measured from the first cut-in (its drawn time)
 road: {lanes: 2, lane_width_m: 4.0, length_m: 1000.0, speed_limit_mps: 25.0}
@@ -23,7 +21,6 @@ vehicles:
     speed_mps: 14.0
     lane_changes: [{t_s: 10.0, to_lane: 0}]
 task: {desired_speed_mps: 20.0}
-observation: {type: kinematics}
 randomization:
   - {key: vehicles.0.x_m, low: 25.0, high: 40.0}
   - {key: vehicles.0.lane_changes.0.t_s, low: 3.5, high: 5.0}

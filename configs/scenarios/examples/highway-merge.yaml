@@ -5,8 +5,6 @@
 #   av-mpc evaluate --scenario configs/scenarios/examples/highway-merge.yaml --agent idm --agent am-mpc
 # or register it in code: av_mpc_env.register_scenario("highway-merge.yaml").
 scenario: highway-merge
-simulation_frequency: 50
-policy_frequency: 10
 duration_s: 20.0
 road: {lanes: 3, lane_width_m: 4.0, length_m: 1200.0, speed_limit_mps: 30.0}
 ego:
@@ -22,7 +20,6 @@ traffic:
   speed_range_mps: [20.0, 26.0]
   min_spacing_m: 30.0
 task: {target_lane: 1, desired_speed_mps: 25.0}
-observation: {type: kinematics}
 randomization:                                 # the -randomized variant draws these per reset
   - {key: vehicles.0.x_m, low: 130.0, high: 200.0}
   - {key: ego.speed_mps, low: 19.0, high: 25.0}
