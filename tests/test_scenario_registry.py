@@ -10,6 +10,7 @@ import pytest
 import yaml
 
 import av_mpc_env
+import av_mpc_env.scenarios
 from agents.evaluation.cli import main
 from agents.evaluation.experiment import load_experiment
 from agents.evaluation.runner import run_tasks, tasks_of
@@ -102,3 +103,17 @@ def test_cli_scenario_path_and_unknown_name(tmp_path, capsys) -> None:
     assert "unknown scenario 'my-merge'" in err and "path to a scenario YAML" in err
     assert not (tmp_path / "x").exists()
 
+
+
+class _LongerEvent(av_mpc_env.scenarios.ScenarioEnv):
+    """A subclass for custom behaviour (module-level so gymnasium can import it)."""
+
+
+def test_builtins_are_their_yaml_alone_and_cls_is_checked() -> None:
+    from av_mpc_env.registry import GENERIC_ENTRY_POINT
+
+    assert {scenario_entry(s).entry_point for s in av_mpc_env.SCENARIO_NAMES} == {GENERIC_ENTRY_POINT}
+    name = register_scenario(_short("reg-cls"), cls=_LongerEvent)
+    assert type(gym.make(av_mpc_env.env_id(name)).unwrapped) is _LongerEvent
+    with pytest.raises(ConfigError, match="expected a ScenarioEnv subclass"):
+        register_scenario(_short("reg-cls-bad"), cls=dict)

@@ -284,10 +284,11 @@ class ScenarioEnv(AbstractEnv):
                 break
             lane = int(self.np_random.integers(self.cfg.road.lanes))
             x = float(self.np_random.uniform(*t.x_range_m))
-            if any(abs(v.position[0] - x) < t.min_spacing_m and abs(v.position[1] - lane * w) < w / 2
+            y = self.road.lane_center_y_m(lane)
+            if any(abs(v.position[0] - x) < t.min_spacing_m and abs(v.position[1] - y) < w / 2
                    for v in self.road.vehicles):
                 continue
-            v = LaggedIDMVehicle(self.road, np.array([x, lane * w]), 0.0, float(self.np_random.uniform(*t.speed_range_mps)))
+            v = LaggedIDMVehicle(self.road, np.array([x, y]), 0.0, float(self.np_random.uniform(*t.speed_range_mps)))
             v.actuator = make_actuator(t.actuator, dt, "acceleration")
             v.actuator.reset(v.speed)
             self.road.vehicles.append(v)
