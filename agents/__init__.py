@@ -4,7 +4,7 @@ Agents are created by name with :func:`agents.base.make_agent`; see :func:`avail
 Factories are imported lazily, so ``import agents`` does not load cvxpy or torch.
 """
 
-from agents.base import Agent, available_agents, make_agent, register_agent
+from agents.base import Agent, AgentStats, available_agents, make_agent, register_agent
 
 # Classical baselines
 register_agent("idm-follower", "agents.baselines.follower:make_follower", None)
@@ -27,4 +27,4 @@ register_agent("am-mpc", "agents.am_mpc.agent:make_am_mpc", "am-mpc.yaml")
 register_agent("am-mpc-no-actuator", "agents.am_mpc.agent:make_am_mpc_no_actuator", "am-mpc-no-actuator.yaml")
 register_agent("joint-mpc", "agents.am_mpc.agent:make_joint_mpc", "joint-mpc.yaml")
 
-__all__ = ["Agent", "available_agents", "make_agent", "register_agent"]
+__all__ = ["Agent", "AgentStats", "available_agents", "make_agent", "register_agent"]

@@ -6,14 +6,19 @@ its observations and the reset ``info`` (e.g. ``info["action_scale"]``, ``info["
     agent = make_agent("speed-shaping-mpc")
     agent.reset(env.observation_space, env.action_space, info)
     action = agent.act(obs)
-    agent.stats()   # compute time, solver status counts, fallbacks
+    agent.stats()   # AgentStats: solver and fallback counters of the episode
 
 Agents declare which observation they need in ``observation`` (``"scene"`` for MPC agents,
 ``"kinematics"`` for RL agents); the evaluation gives each agent that observation.
+
+:meth:`Agent.stats` returns an :class:`AgentStats`: one vocabulary of counters for every agent
+(an agent leaves at 0 what it does not have, e.g. an RL policy never solves). Step timing is not
+an agent's business: the evaluation runner times ``act`` (:class:`agents.evaluation.runner.StepTimes`).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -27,6 +32,62 @@ from av_mpc_env.config import ConfigError, deep_merge, load_yaml
 from av_mpc_env.resources import config_path
 
 
+@dataclass(frozen=True)
+class AgentStats:
+    """What an agent did in the episode since its last ``reset`` (counts of decisions).
+
+    A *fallback* is a decision that follows a plan within the agent's own limits although the
+    solver gave none (a recent shifted plan, or braking within the limits); an *emergency
+    brake* (:mod:`agents.safety`) is one that brakes with full authority because no plan is
+    left; the two are disjoint. Timing is not here: the runner measures ``act``.
+    """
+
+    #: decisions that ran the planner (one MPC solve each, retries included)
+    solves: int = 0
+    #: solves without a usable solution (infeasible, solver error, rejected plan)
+    solver_failures: int = 0
+    #: QPs re-solved on a rebuilt solver after a failed attempt (AM agents)
+    solver_retries: int = 0
+    #: fallback decisions that followed the shifted previous plan
+    fallbacks_shifted_plan: int = 0
+    #: fallback decisions that braked within the agent's own limits (no usable plan, the
+    #: emergency brake off or not applicable)
+    fallbacks_braking: int = 0
+    #: decisions braking at full authority without a plan (:mod:`agents.safety`)
+    emergency_brakes: int = 0
+    #: QP solves that a later backend of the QP chain took over (:mod:`agents.qp.backends`)
+    qp_backend_fallbacks: int = 0
+    #: solves that stopped iterating early (collision free) although the last QP failed (AM)
+    early_stops_on_failure: int = 0
+    #: outer iterations (alternating-minimization or SCP) per solve, mean [-]
+    iterations_mean: float = 0.0
+    #: QPs solved per decision, mean [-]
+    qp_solves_mean: float = 0.0
+    #: the actuator time constant the agent plans with [s] (0: no actuator model)
+    actuator_tau_s: float = 0.0
+    #: the actuator dead time the agent plans with [s]
+    actuator_dead_time_s: float = 0.0
+    #: whether tau and the dead time were identified on a copy of the env at reset
+    actuator_identified: bool = False
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if not isinstance(value, bool) and value < 0:
+                raise ValueError(f"AgentStats.{f.name} must be >= 0, got {value!r}")
+
+    @property
+    def fallbacks(self) -> int:
+        """All fallback decisions: shifted plan + braking within the limits."""
+        return self.fallbacks_shifted_plan + self.fallbacks_braking
+
+    def as_dict(self) -> dict[str, float]:
+        """Every field and ``fallbacks`` as floats (for tables and JSON)."""
+        out = {k: float(v) for k, v in dataclasses.asdict(self).items()}
+        out["fallbacks"] = float(self.fallbacks)
+        return out
+
+
 @runtime_checkable
 class Agent(Protocol):
     """What every agent implements."""
@@ -38,7 +99,7 @@ class Agent(Protocol):
 
     def act(self, obs: Any) -> np.ndarray: ...
 
-    def stats(self) -> dict[str, float]: ...
+    def stats(self) -> AgentStats: ...
 
 
 @dataclass(frozen=True)
@@ -110,7 +171,7 @@ def action_scale_for(action_space: gym.Space, info: dict[str, Any]):
 
 def _entry(name: str) -> AgentEntry:
     if name not in _REGISTRY:
-        raise ValueError(
+        raise ConfigError(
             f"unknown agent {name!r}; available agents: {', '.join(available_agents())}, "
             "or rl:PATH for a saved stable-baselines3 model"
         )

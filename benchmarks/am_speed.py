@@ -27,24 +27,26 @@ import numpy as np
 
 import av_mpc_env  # noqa: F401  (registers the scenarios)
 from agents import make_agent
+from agents.evaluation.runner import StepTimes
 
 SCENARIOS = ("lane-change", "overtaking", "leader-braking", "cut-in")
 METRICS = ("collision", "min_front_gap_m", "min_rear_gap_m", "speed_overshoot_pct", "accel_sign_changes",
            "rms_jerk", "rms_accel", "stop_line_overrun_m")
 
 
-def run_episode(agent, scenario: str, seed: int, env_config: dict) -> tuple[dict, list[float], list[float], dict]:
+def run_timed_episode(agent, scenario: str, seed: int, env_config: dict) -> tuple[dict, StepTimes, dict]:
+    """One episode; returns (episode metrics, the times of every ``act``, the agent's stats)."""
     env_id = f"av_mpc_env/{scenario}{'-randomized' if seed else ''}-v0"
     env = gym.make(env_id, config=env_config)
     obs, info = env.reset(seed=seed)
     agent.reset(env.observation_space, env.action_space, info)
-    n0 = len(agent.step_times_s)
+    times = StepTimes()
     done = False
     while not done:
-        obs, _r, terminated, truncated, info = env.step(agent.act(obs))
+        obs, _r, terminated, truncated, info = env.step(times.act(agent, obs))
         done = terminated or truncated
     env.close()
-    return info["episode_metrics"], agent.step_times_s[n0:], agent.step_cpu_s[n0:], agent.stats()
+    return info["episode_metrics"], times, agent.stats().as_dict()
 
 
 def main() -> None:
@@ -76,9 +78,9 @@ def main() -> None:
             agent = make_agent(name, overrides)
             for seed in args.seeds:
                 t0 = time.perf_counter()
-                metrics, times, cpu_times, stats = run_episode(agent, scenario, seed, env_config)
-                ms = np.asarray(times) * 1e3
-                cpu = np.asarray(cpu_times) * 1e3
+                metrics, times, stats = run_timed_episode(agent, scenario, seed, env_config)
+                ms = np.asarray(times.wall_s) * 1e3
+                cpu = np.asarray(times.cpu_s) * 1e3
                 all_ms += ms.tolist()
                 all_cpu += cpu.tolist()
                 row = {"agent": name, "scenario": scenario, "seed": seed, "steps": len(ms),

@@ -5,15 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from agents import make_agent
+from agents import AgentStats, make_agent
 from agents.am_mpc.config import ConfigError, load_am_config
 from agents.am_mpc.instances import free_road_instance
 from agents.am_mpc.model import MotionModel
 from agents.am_mpc.mpc import RecedingHorizonMPC
 from tests.helpers import run_agent
-
-STAT_KEYS = {"solves", "iterations_mean", "solver_failures", "fallbacks", "step_time_ms_mean",
-             "step_time_ms_p95", "step_time_ms_max"}
 
 
 @pytest.mark.parametrize(
@@ -65,8 +62,8 @@ def test_fallback_on_an_infeasible_instance():
     plan, source = mpc.plan(_infeasible(model))
     assert source == "fallback_shifted"
     np.testing.assert_allclose(plan.v_c[:-1], ok_plan.v_c[1:])
-    assert mpc.counts["solver_failures"] == 2 and mpc.counts["fallbacks"] == 2
-    assert mpc.counts["fallback_braking"] == 1 and mpc.counts["fallback_shifted"] == 1
+    assert mpc.counts["solver_failures"] == 2 and mpc.counts["fallbacks_shifted_plan"] + mpc.counts["fallbacks_braking"] == 2
+    assert mpc.counts["fallbacks_braking"] == 1 and mpc.counts["fallbacks_shifted_plan"] == 1
 
 
 def test_short_episode_in_the_env():
@@ -79,9 +76,9 @@ def test_short_episode_in_the_env():
     info, observations = run_agent(env, agent, seed=0)
     obs = observations[-1]
     stats = agent.stats()
-    assert STAT_KEYS <= set(stats)
-    assert stats["solves"] == 30 and stats["fallbacks"] == 0
-    assert stats["actuator_identified"] == 1.0 and stats["actuator_tau_s"] == pytest.approx(0.5, rel=0.1)
+    assert isinstance(stats, AgentStats) and stats.iterations_mean >= 1.0
+    assert stats.solves == 30 and stats.fallbacks == 0
+    assert stats.actuator_identified and stats.actuator_tau_s == pytest.approx(0.5, rel=0.1)
     assert not info["episode_metrics"]["collision"]
     # a NaN observation does not raise: the agent brakes at full authority, wheels straight
     bad = {k: np.array(v, dtype=float) for k, v in obs.items()}
@@ -89,7 +86,7 @@ def test_short_episode_in_the_env():
     action = agent.act(bad)
     assert env.action_space.contains(action)
     assert action[0] == -1.0 and action[1] == 0.0
-    assert agent.stats()["emergency_brakes"] == 1 and agent.stats()["fallbacks"] == 0
+    assert agent.stats().emergency_brakes == 1 and agent.stats().fallbacks == 0
 
 
 def test_model_heading_is_the_direction_of_motion():
@@ -159,7 +156,7 @@ def test_failed_update_solve_is_retried_on_a_rebuilt_solver(layer):
     assert fast.retries == 1 and fast.retry_successes == 1
     assert not isinstance(fast._solver, _FailOnce)  # rebuilt
     assert mpc.last_info.solver_retries == 1 and mpc.counts["solver_retries"] == 1
-    assert mpc.counts["fallbacks"] == 0 and mpc.counts["solver_failures"] == 0
+    assert mpc.counts["fallbacks_shifted_plan"] + mpc.counts["fallbacks_braking"] == 0 and mpc.counts["solver_failures"] == 0
     # equal to solver accuracy (the rebuilt solver's equilibration differs from the updated one's)
     np.testing.assert_allclose(plan.v_c, reference.v_c, atol=1e-4)
     np.testing.assert_allclose(plan.theta_dd, reference.theta_dd, atol=1e-4)
@@ -203,7 +200,7 @@ def test_failure_after_the_first_iteration_keeps_the_last_iterate(method, layer)
     np.testing.assert_allclose(plan.v_c, first.v_c, atol=1e-9)
     np.testing.assert_allclose(plan.theta_dd, first.theta_dd, atol=1e-9)
     assert mpc.counts["early_stops_on_failure"] == 1
-    assert mpc.counts["fallbacks"] == 0 and mpc.counts["solver_failures"] == 0
+    assert mpc.counts["fallbacks_shifted_plan"] + mpc.counts["fallbacks_braking"] == 0 and mpc.counts["solver_failures"] == 0
     # a failure in the first iteration still fails the solve (-> fallback)
     mpc = RecedingHorizonMPC(model)
     _fail_on_call(getattr(mpc.solver, layer), 1)

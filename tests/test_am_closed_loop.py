@@ -22,4 +22,4 @@ def test_am_mpc_completes_the_default_scenario(scenario: str, mode: str) -> None
     m = info["episode_metrics"]
     assert m["collision"] == 0.0 and m["off_road"] == 0.0
     assert env.unwrapped.decision_steps == env.unwrapped.cfg.max_decisions  # ran to the end
-    assert agent.stats()["fallbacks"] == 0
+    assert agent.stats().fallbacks == 0

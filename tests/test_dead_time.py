@@ -8,8 +8,9 @@ import pytest
 
 from agents import make_agent
 from agents.speed_shaping.actuation import DeadTimePredictor, LagModel, resolve_lag
-from agents.speed_shaping.config import SpeedShapingConfig, load_config
+from agents.speed_shaping.config import SpeedShapingConfig
 from av_mpc_env.actuators import ActuatorConfig, make_actuator
+from av_mpc_env.config import from_dict
 
 SIM_DT, DT = 0.02, 0.1
 
@@ -46,14 +47,14 @@ def test_no_dead_time_predicts_the_measurement():
 
 
 def test_model_config_and_the_older_key():
-    cfg = load_config(SpeedShapingConfig, {"actuator": {"tau_s": 0.4, "dead_time_s": 0.2}}, "x")
+    cfg = from_dict(SpeedShapingConfig, {"actuator": {"tau_s": 0.4, "dead_time_s": 0.2}}, "x")
     assert resolve_lag(cfg.actuator_model, cfg.sysid, {}) == LagModel(0.4, 0.2)
-    old = load_config(SpeedShapingConfig, {"actuator_tau_s": 0.0}, "x")
+    old = from_dict(SpeedShapingConfig, {"actuator_tau_s": 0.0}, "x")
     assert resolve_lag(old.actuator_model, old.sysid, {}) == LagModel(0.0, 0.0)
-    off = load_config(SpeedShapingConfig, {"actuator": {"dead_time_s": 0.2, "compensate_dead_time": False}}, "x")
+    off = from_dict(SpeedShapingConfig, {"actuator": {"dead_time_s": 0.2, "compensate_dead_time": False}}, "x")
     assert resolve_lag(off.actuator_model, off.sysid, {}).dead_time_s == 0.0
     # identified without an env to copy: the configured values
-    ident = load_config(SpeedShapingConfig, {"actuator": {"model": "identified"}}, "x")
+    ident = from_dict(SpeedShapingConfig, {"actuator": {"model": "identified"}}, "x")
     assert resolve_lag(ident.actuator_model, ident.sysid, {}) == LagModel(0.5, 0.0, identified=False)
 
 
@@ -75,7 +76,7 @@ def test_identified_dead_time_compensation_smooths_the_cut_in():
     the no-delay value (0.25 m/s^3 on this seed), without it the jerk about doubles."""
     compensated, stats = _rms_jerk({"actuator": {"model": "identified"}}, 0.2)
     uncompensated, _ = _rms_jerk({"actuator": {"model": "identified", "compensate_dead_time": False}}, 0.2)
-    assert stats["actuator_identified"] == 1.0
-    assert stats["actuator_dead_time_s"] == pytest.approx(0.2, abs=0.02)
-    assert stats["actuator_tau_s"] == pytest.approx(0.5, rel=0.05)
+    assert stats.actuator_identified
+    assert stats.actuator_dead_time_s == pytest.approx(0.2, abs=0.02)
+    assert stats.actuator_tau_s == pytest.approx(0.5, rel=0.05)
     assert compensated < 0.7 * uncompensated

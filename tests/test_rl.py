@@ -13,7 +13,7 @@ import pytest
 pytest.importorskip("stable_baselines3")
 
 import av_mpc_env
-from agents import make_agent
+from agents import AgentStats, make_agent
 from agents.baselines import rl
 from av_mpc_env.config import ConfigError
 
@@ -62,8 +62,7 @@ def test_ppo_train_save_load_and_full_episode(ppo_model: Path) -> None:
     metrics = info["episode_metrics"]
     assert metrics and all(math.isfinite(float(v)) for v in metrics.values())
     stats = agent.stats()
-    assert set(stats) >= {"step_time_ms_mean", "step_time_ms_p95", "step_time_ms_max", "solver_failures", "fallbacks"}
-    assert stats["solver_failures"] == 0 and stats["step_time_ms_max"] > 0
+    assert stats == AgentStats()  # a policy network: no solver, no fallbacks
 
 
 def test_same_seed_same_policy(ppo_model: Path, tmp_path: Path) -> None:

@@ -57,7 +57,7 @@ def test_am_shifted_plan_that_now_collides_is_not_used():
     inst = replace(free_road_instance(model, v0=10.0, v_desired=0.0), theta_d0=1.4, obstacles=obs)
     _plan, source = mpc.plan(inst)
     assert source == "fallback_braking"
-    assert mpc.counts["fallback_shifted"] == 0 and mpc.counts["fallback_braking"] == 1
+    assert mpc.counts["fallbacks_shifted_plan"] == 0 and mpc.counts["fallbacks_braking"] == 1
 
 
 @pytest.mark.parametrize("enabled", [True, False])
@@ -69,8 +69,8 @@ def test_am_agent_replaces_the_braking_fallback_by_the_emergency_brake(enabled):
     action = agent.act(obs)
     stats = agent.stats()
     if enabled:
-        assert action[0] == -1.0 and stats["emergency_brakes"] == 1 and stats["fallbacks"] == 0
-        assert stats["solver_failures"] == 1
+        assert action[0] == -1.0 and stats.emergency_brakes == 1 and stats.fallbacks == 0
+        assert stats.solver_failures == 1
     else:  # the braking plan within the limits (-3 m/s^2 = a_min / 2)
-        assert action[0] == pytest.approx(-0.5, abs=0.01) and stats["emergency_brakes"] == 0
-        assert stats["fallbacks"] == 1
+        assert action[0] == pytest.approx(-0.5, abs=0.01) and stats.emergency_brakes == 0
+        assert stats.fallbacks == 1

@@ -18,7 +18,7 @@ def test_toy_cut_in_stops_safely(name):
     assert metrics["collision"] == 0.0 and metrics["stop_line_overrun_m"] == 0.0
     assert metrics["min_front_gap_m"] > 4.0
     assert metrics["max_abs_accel"] <= 1.96 + 0.05  # the hard limit holds through the lag
-    assert agent.stats()["fallbacks"] == 0
+    assert agent.stats().fallbacks == 0
 
 
 def run_env(name: str, seed: int = 0, config: dict | None = None) -> tuple[dict, dict]:
@@ -35,13 +35,13 @@ def test_env_cut_in_multiple_slack_no_collision_no_overrun():
     assert metrics["stop_line_overrun_m"] == 0.0
     assert metrics["min_front_gap_m"] > 4.0
     assert metrics["max_abs_accel"] <= 1.96 + 0.05
-    assert stats["solver_failures"] == 0 and stats["fallbacks"] == 0
+    assert stats.solver_failures == 0 and stats.fallbacks == 0
 
 
 def test_env_cut_in_tightened_limit_shows_infeasibility():
     """The paper's remark: without penalty and a_min = -0.981 the problem becomes infeasible."""
     _, stats = run_env("mpc-no-penalty", config={"mpc": {"a_min_mps2": -0.981}, "safety": {"emergency_brake": False}})
-    assert stats["solver_failures"] > 0 and stats["fallbacks"] == stats["solver_failures"]
+    assert stats.solver_failures > 0 and stats.fallbacks == stats.solver_failures
 
 
 def _plan_tracking_error(tau_compensated_s: float) -> float:

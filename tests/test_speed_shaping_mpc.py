@@ -175,7 +175,7 @@ def test_dpp_problem_built_once_and_never_recanonicalized(monkeypatch):
         cvx_agent.act(obs)
     assert calls["canon"] == 0  # neither path re-canonicalizes
     assert calls["data"] == 5  # ... and the fast path never even asks CVXPY for data
-    assert agent.mpc.problem is problem and agent.stats()["solves"] == 5
+    assert agent.mpc.problem is problem and agent.stats().solves == 5
 
 
 # ------------------------------------------------------------------------- fallback ---
@@ -184,8 +184,8 @@ def test_infeasible_instance_brakes_at_full_authority():
     agent.reset(*toy_spaces(), toy_info())
     action = agent.act(cut_in_instance(gap_m=12.0))
     s = agent.stats()
-    assert s["solves"] == 1 and s["solver_failures"] == 1 and s["emergency_brakes"] == 1
-    assert s["fallbacks"] == 0  # the emergency brake is not counted as a fallback
+    assert s.solves == 1 and s.solver_failures == 1 and s.emergency_brakes == 1
+    assert s.fallbacks == 0  # the emergency brake is not counted as a fallback
     assert action.dtype == np.float32 and action.shape == (1,)
     assert action[0] == -1.0  # the action space's minimum (-6 m/s^2), no plan to reuse
 
@@ -195,7 +195,7 @@ def test_infeasible_instance_without_emergency_brake_keeps_the_paper_behaviour()
     agent.reset(*toy_spaces(), toy_info())
     action = agent.act(cut_in_instance(gap_m=12.0))
     s = agent.stats()
-    assert s["solver_failures"] == 1 and s["fallbacks_max_braking"] == 1 and s["emergency_brakes"] == 0
+    assert s.solver_failures == 1 and s.fallbacks_braking == 1 and s.emergency_brakes == 0
     assert action[0] == pytest.approx(-0.981 / 6.0, rel=1e-5)  # a_min
 
 
@@ -211,12 +211,12 @@ def test_fallback_reuses_recent_safe_plan():
     agent.mpc.solve = broken_solve
     agent.act(make_scene({"x_m": 1.11, "speed_mps": 11.11}, stop_line_x_m=150.0))
     s = agent.stats()
-    assert s["solver_failures"] == 1 and s["fallbacks_shifted_plan"] == 1  # old plan still safe
+    assert s.solver_failures == 1 and s.fallbacks_shifted_plan == 1  # old plan still safe
     # a car cuts in 8 m ahead: the old plan would run into it, so it is not reused
     lead = {"x_m": 2.22 + 5.0 + 8.0, "y_m": 0.0, "speed_mps": 8.0, "accel_mps2": -1.47}
     agent.act(make_scene({"x_m": 2.22, "speed_mps": 11.11}, [lead], stop_line_x_m=150.0))
     s = agent.stats()
-    assert s["emergency_brakes"] == 1 and s["solver_failures"] == 2 and s["fallbacks"] == 1
+    assert s.emergency_brakes == 1 and s.solver_failures == 2 and s.fallbacks == 1
 
 
 # ------------------------------------------------------------------ actuator coupling ---

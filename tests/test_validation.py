@@ -224,7 +224,7 @@ def test_am_plan_leaving_the_road_is_a_failure_with_fallback() -> None:
         if terminated or truncated:
             break
     stats = agent.stats()
-    assert stats["solver_failures"] >= 1 and stats["fallbacks"] >= stats["solver_failures"]
+    assert stats.solver_failures >= 1 and stats.fallbacks >= stats.solver_failures
     assert agent.sources.get("solved", 0) + rejected <= sum(agent.sources.values())
 
 

@@ -48,7 +48,6 @@ env id it uses ``actuator.tau_s`` and reports ``actuator_identified = 0`` in :me
 from __future__ import annotations
 
 import math
-import time
 from collections import deque
 from typing import Any
 
@@ -59,7 +58,7 @@ from agents.am_mpc.config import AMConfig, load_am_config
 from agents.am_mpc.model import Instance, MotionModel, Obstacles, Plan
 from agents.am_mpc.mpc import RecedingHorizonMPC
 from agents.am_mpc.sysid import ActuatorFit, identify_actuator
-from agents.base import action_scale_for
+from agents.base import AgentStats, action_scale_for
 from agents.lateral import steering_for_yaw_rate
 from agents.safety import EmergencyBrake
 from av_mpc_env.action_scale import ActionScale
@@ -80,8 +79,6 @@ class AMAgent:
         self.mpc: RecedingHorizonMPC | None = None
         self.scale: ActionScale | None = None
         self.decision_steps = 1
-        self.step_times_s: list[float] = []
-        self.step_cpu_s: list[float] = []
         self.qp_solves: list[int] = []
         self.sources: dict[str, int] = {}
         self._issued: deque[float] = deque(maxlen=max(1, self.model.delay_steps))
@@ -121,6 +118,7 @@ class AMAgent:
             # (~0.1 s); do it here, not in the first decision step.
             self.mpc.solver.solve(*_warm_up_problem(self.model))
         self.mpc.reset()
+        self.qp_solves = []
         self._issued = deque(maxlen=max(1, self.model.delay_steps))
         self._last_planned = math.nan  # v_c[0] of the last plan followed (NaN: none or emergency)
         self._reached_target = False
@@ -130,7 +128,6 @@ class AMAgent:
     # ------------------------------------------------------------------ acting
     def act(self, obs: Any) -> np.ndarray:
         """Plan and return the first command, float32 in the action space."""
-        t0, c0 = time.perf_counter(), time.process_time()
         if self.mpc is None or self.scale is None:
             raise RuntimeError("call reset() before act()")
         view = SceneView(obs)
@@ -140,8 +137,7 @@ class AMAgent:
             plan, source = self.mpc.plan(inst, self.decision_steps, accept=lambda p: self.on_road(view, p))
         except Exception as exc:  # noqa: BLE001 - never raise inside an episode: brake instead
             inst, plan, source = None, None, f"fallback_error:{type(exc).__name__}"
-            self.mpc.counts["fallbacks"] += 1
-            self.mpc.counts["fallback_braking"] += 1
+            self.mpc.counts["fallbacks_braking"] += 1
         if self.emergency.enabled and (plan is None or source == "fallback_braking"):
             action, plan, source = self._emergency_action(view), None, "emergency_brake"
         else:
@@ -150,10 +146,6 @@ class AMAgent:
         self.last_plan = plan
         if self.mpc.last_info is not None:
             self.qp_solves.append(self.mpc.last_info.qp_solves)
-        self.step_times_s.append(time.perf_counter() - t0)
-        # CPU time of this process: the wall time an unloaded core would need (the benchmark
-        # machine is shared; wall time includes waiting for the CPU).
-        self.step_cpu_s.append(time.process_time() - c0)
         return action
 
     def _emergency_action(self, view: SceneView) -> np.ndarray:
@@ -314,36 +306,25 @@ class AMAgent:
         return Obstacles(x, y, a, b, present)
 
     # ------------------------------------------------------------------ stats
-    def stats(self) -> dict[str, float]:
+    def stats(self) -> AgentStats:
+        """The MPC's counters; the braking fallbacks the emergency brake replaced are its own."""
         c = self.mpc.counts if self.mpc is not None else {}
-        # The MPC counts every braking fallback; those the emergency brake replaced are its own.
         emergency = self.emergency.count
-        ms = np.asarray(self.step_times_s) * 1e3
-        cpu = np.asarray(self.step_cpu_s) * 1e3
         solves = c.get("solves", 0)
-        out = {
-            "solves": float(solves),
-            "iterations_mean": c.get("iterations", 0) / solves if solves else 0.0,
-            "qp_solves_mean": float(np.mean(self.qp_solves)) if self.qp_solves else 0.0,
-            "solver_failures": float(c.get("solver_failures", 0)),
-            "fallbacks": float(c.get("fallbacks", 0) - emergency),
-            "fallback_shifted": float(c.get("fallback_shifted", 0)),
-            "fallback_braking": float(c.get("fallback_braking", 0) - emergency),
-            "emergency_brakes": float(emergency),
-            "solver_retries": float(c.get("solver_retries", 0)),
-            "early_stops_on_failure": float(c.get("early_stops_on_failure", 0)),
-            "step_time_ms_mean": float(ms.mean()) if len(ms) else 0.0,
-            "step_time_ms_median": float(np.median(ms)) if len(ms) else 0.0,
-            "step_time_ms_p95": float(np.percentile(ms, 95)) if len(ms) else 0.0,
-            "step_time_ms_max": float(ms.max()) if len(ms) else 0.0,
-            "step_cpu_ms_median": float(np.median(cpu)) if len(cpu) else 0.0,
-            "step_cpu_ms_p95": float(np.percentile(cpu, 95)) if len(cpu) else 0.0,
-            "actuator_tau_s": float(self.model.tau_s) if self.model.actuator == "first_order" else 0.0,
-            "actuator_dead_time_s": float(self.model.delay_steps * self.model.dt),
-            "actuator_identified": 1.0 if self.fit is not None else 0.0,
-        }
-        return out
-
+        return AgentStats(
+            solves=solves,
+            solver_failures=c.get("solver_failures", 0),
+            solver_retries=c.get("solver_retries", 0),
+            fallbacks_shifted_plan=c.get("fallbacks_shifted_plan", 0),
+            fallbacks_braking=c.get("fallbacks_braking", 0) - emergency,
+            emergency_brakes=emergency,
+            early_stops_on_failure=c.get("early_stops_on_failure", 0),
+            iterations_mean=c.get("iterations", 0) / solves if solves else 0.0,
+            qp_solves_mean=float(np.mean(self.qp_solves)) if self.qp_solves else 0.0,
+            actuator_tau_s=float(self.model.tau_s) if self.model.actuator == "first_order" else 0.0,
+            actuator_dead_time_s=float(self.model.delay_steps * self.model.dt),
+            actuator_identified=self.fit is not None,
+        )
 
 def _warm_up_problem(model: MotionModel):
     from agents.am_mpc.instances import free_road_instance  # noqa: PLC0415 - only for the warm-up solve
@@ -352,7 +333,7 @@ def _warm_up_problem(model: MotionModel):
     return inst, model.lane_following_plan(inst)
 
 
-def _make(config: dict[str, Any] | None, name: str, where: str) -> AMAgent:
+def _make_am(config: dict[str, Any] | None, name: str, where: str) -> AMAgent:
     data = dict(config or {})
     data.setdefault("name", name)
     return AMAgent(load_am_config(data, where))
@@ -360,14 +341,14 @@ def _make(config: dict[str, Any] | None, name: str, where: str) -> AMAgent:
 
 def make_am_mpc(config: dict[str, Any] | None = None) -> AMAgent:
     """``am-mpc``: AM with the identified first-order actuator model."""
-    return _make(config, "am-mpc", "configs/agents/am-mpc.yaml")
+    return _make_am(config, "am-mpc", "configs/agents/am-mpc.yaml")
 
 
 def make_am_mpc_no_actuator(config: dict[str, Any] | None = None) -> AMAgent:
     """``am-mpc-no-actuator``: AM with actuator model none (v[i+1] = v_c[i])."""
-    return _make(config, "am-mpc-no-actuator", "configs/agents/am-mpc-no-actuator.yaml")
+    return _make_am(config, "am-mpc-no-actuator", "configs/agents/am-mpc-no-actuator.yaml")
 
 
 def make_joint_mpc(config: dict[str, Any] | None = None) -> AMAgent:
     """``joint-mpc``: the joint SCP baseline (same model/costs/constraints as am-mpc)."""
-    return _make(config, "joint-mpc", "configs/agents/joint-mpc.yaml")
+    return _make_am(config, "joint-mpc", "configs/agents/joint-mpc.yaml")

@@ -138,14 +138,20 @@ class RecedingHorizonMPC:
         self.solver = make_solver(model)
         self.previous: Plan | None = None
         self.previous_age = 0  # decision steps since ``previous`` was planned
-        self.counts = {"solves": 0, "iterations": 0, "solver_failures": 0, "fallbacks": 0,
-                       "fallback_shifted": 0, "fallback_braking": 0, "solver_retries": 0,
-                       "early_stops_on_failure": 0}
+        self.counts = self._zero_counts()
         self.last_info: SolveInfo | None = None
         self.last_guess: Plan | None = None
 
+    @staticmethod
+    def _zero_counts() -> dict[str, int]:
+        """Counters named as in :class:`agents.base.AgentStats` (``iterations``: the sum)."""
+        return {"solves": 0, "iterations": 0, "solver_failures": 0, "fallbacks_shifted_plan": 0,
+                "fallbacks_braking": 0, "solver_retries": 0, "early_stops_on_failure": 0}
+
     def reset(self) -> None:
+        """A new episode: no previous plan, counters at 0."""
         self.previous, self.previous_age = None, 0
+        self.counts = self._zero_counts()
 
     def initial_guess(self, inst: Instance, steps: int) -> Plan:
         if self.previous is None:
@@ -180,13 +186,12 @@ class RecedingHorizonMPC:
             self.previous, self.previous_age = plan, 0
             return plan, "solved"
         self.counts["solver_failures"] += 1
-        self.counts["fallbacks"] += 1
         if self.previous is not None and self.previous_age < self.model.N:
             shifted = self.model.shifted(self.previous, inst, self.previous_age)
             if shifted_usable(shifted, inst):
-                self.counts["fallback_shifted"] += 1
+                self.counts["fallbacks_shifted_plan"] += 1
                 return shifted, "fallback_shifted"
-        self.counts["fallback_braking"] += 1
+        self.counts["fallbacks_braking"] += 1
         return braking_plan(self.model, inst), "fallback_braking"
 
 

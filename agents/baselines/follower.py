@@ -14,14 +14,13 @@ Lateral (2-D action only): gap acceptance toward ``task.target_lane`` and, once 
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
-from agents.base import action_scale_for
+from agents.base import AgentStats, action_scale_for
 from agents.lateral import lane_keeping_steering
 from av_mpc_env import SceneView
 from av_mpc_env.config import from_dict, spec
@@ -51,15 +50,12 @@ class FollowerAgent:
     def __init__(self, config: FollowerConfig, name: str = "idm-follower") -> None:
         self.config = config
         self.name = name
-        self._times: list[float] = []
 
     def reset(self, observation_space: gym.Space, action_space: gym.Space, info: dict[str, Any]) -> None:
         self.scale = action_scale_for(action_space, info)
         self.returning = False
-        self._times = []
 
     def act(self, obs: Any) -> np.ndarray:
-        t0 = time.perf_counter()
         view = SceneView(obs)
         lane_now = int(view.ego("lane"))
         lane_goal = self._lane_goal(view, lane_now)
@@ -79,13 +75,11 @@ class FollowerAgent:
                 view.ego("y_m"), view.ego("heading_rad"), view.ego("speed_mps"), y_goal,
                 view.ego("length_m"), self.scale.max_steering_rad,
             )
-        self._times.append(time.perf_counter() - t0)
         return self.scale.to_action(command, steer)
 
-    def stats(self) -> dict[str, float]:
-        ms = np.array(self._times) * 1e3 if self._times else np.zeros(1)
-        return {"step_time_ms_mean": float(ms.mean()), "step_time_ms_p95": float(np.percentile(ms, 95)),
-                "step_time_ms_max": float(ms.max()), "solver_failures": 0.0, "fallbacks": 0.0}
+    def stats(self) -> AgentStats:
+        """A rule: no solver, no fallbacks (all counters 0)."""
+        return AgentStats()
 
     # ------------------------------------------------------------------ longitudinal
     def _idm_accel(self, view: SceneView, lane: int) -> float:

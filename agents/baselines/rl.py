@@ -60,6 +60,7 @@ import gymnasium as gym
 import numpy as np
 
 import av_mpc_env
+from agents.base import AgentStats
 from av_mpc_env.config import ConfigError, deep_merge, from_dict, load_yaml, spec, to_dict
 from av_mpc_env.env_config import RandomRange
 from av_mpc_env.resources import config_path
@@ -404,7 +405,6 @@ class RLAgent:
         self._low: np.ndarray | None = None  # the action bounds, from reset()
         self._high: np.ndarray | None = None
         self._shape: tuple[int, ...] = tuple(model.action_space.shape)
-        self._times: list[float] = []
 
     def reset(self, observation_space: gym.Space, action_space: gym.Space, info: dict[str, Any]) -> None:
         """Check that the env's spaces are the ones the model was trained on."""
@@ -415,27 +415,17 @@ class RLAgent:
         self._low = np.asarray(action_space.low, dtype=np.float32)
         self._high = np.asarray(action_space.high, dtype=np.float32)
         self._shape = tuple(action_space.shape)
-        self._times = []
 
     def act(self, obs: Any) -> np.ndarray:
         """Deterministic action for one ``kinematics`` observation (shape ``(7 + 6 V,)``)."""
         if self._low is None:
             raise RuntimeError(f"{self.name}: call reset(observation_space, action_space, info) before act()")
-        t0 = time.perf_counter()
         action, _ = self.model.predict(np.asarray(obs, dtype=np.float32), deterministic=True)
-        action = np.clip(np.asarray(action, dtype=np.float32).reshape(self._shape), self._low, self._high)
-        self._times.append(time.perf_counter() - t0)
-        return action
+        return np.clip(np.asarray(action, dtype=np.float32).reshape(self._shape), self._low, self._high)
 
-    def stats(self) -> dict[str, float]:
-        return _time_stats(self._times)
-
-
-def _time_stats(times_s: list[float]) -> dict[str, float]:
-    """Per-step compute time [ms] (mean, p95, max) and the (always zero) solver counters."""
-    ms = np.array(times_s) * 1e3 if times_s else np.zeros(1)
-    return {"step_time_ms_mean": float(ms.mean()), "step_time_ms_p95": float(np.percentile(ms, 95)),
-            "step_time_ms_max": float(ms.max()), "solver_failures": 0.0, "fallbacks": 0.0}
+    def stats(self) -> AgentStats:
+        """A policy network: no solver, no fallbacks (all counters 0)."""
+        return AgentStats()
 
 
 def _check_space(kind: str, trained: gym.Space, given: gym.Space, path: Path) -> None:
@@ -549,8 +539,8 @@ class ScenarioModelAgent:
             raise RuntimeError(f"{self.name}: call reset(observation_space, action_space, info) before act()")
         return self._current.act(obs)
 
-    def stats(self) -> dict[str, float]:
-        return _time_stats([]) if self._current is None else self._current.stats()
+    def stats(self) -> AgentStats:
+        return AgentStats() if self._current is None else self._current.stats()
 
 
 def make_ppo(config: dict[str, Any]) -> ScenarioModelAgent:

@@ -4,6 +4,9 @@
 overrides): it builds the env and the agent, runs the episode and returns one results row and
 the per-step trace. Every executor calls the same function, so identical tasks give identical
 rows everywhere - except the ``step_time_ms_*`` columns, which measure wall time.
+
+Step timing lives here only (:class:`StepTimes`, around ``agent.act``); agents report
+counters (:class:`~agents.base.AgentStats`), never their own timing.
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ import gymnasium as gym
 import numpy as np
 
 import av_mpc_env
-from agents.base import load_agent_config, make_agent
+from agents.base import Agent, AgentStats, load_agent_config, make_agent
 from agents.evaluation import sweep
 from agents.evaluation.experiment import AgentSpec, Experiment
 from agents.evaluation.interrupts import single_threaded, worker_init
@@ -71,11 +74,40 @@ class EpisodeTask:
 
 
 @dataclass
+class StepTimes:
+    """Wall and CPU time of every ``agent.act`` call of an episode [s].
+
+    CPU time is this process's (``time.process_time``): what an unloaded core would need,
+    where wall time also counts waiting for a shared CPU.
+    """
+
+    wall_s: list[float] = field(default_factory=list)
+    cpu_s: list[float] = field(default_factory=list)
+
+    def act(self, agent: Agent, obs: Any) -> np.ndarray:
+        """``agent.act(obs)``, timed."""
+        t0, c0 = time.perf_counter(), time.process_time()
+        action = agent.act(obs)
+        self.wall_s.append(time.perf_counter() - t0)
+        self.cpu_s.append(time.process_time() - c0)
+        return action
+
+    def columns(self) -> dict[str, float]:
+        """The ``step_time_ms_*`` columns: mean, p95 and max wall time per decision [ms]."""
+        ms = np.asarray(self.wall_s) * 1e3 if self.wall_s else np.zeros(1)
+        return {
+            "step_time_ms_mean": float(ms.mean()),
+            "step_time_ms_p95": float(np.percentile(ms, 95)),
+            "step_time_ms_max": float(ms.max()),
+        }
+
+
+@dataclass
 class EpisodeResult:
     task: EpisodeTask
     row: dict[str, Any]
     trace: dict[str, np.ndarray] | None
-    agent_stats: dict[str, float]
+    agent_stats: AgentStats
     #: wall time of the whole episode (agent and env construction included) [s]; not a CSV
     #: column (it depends on machine load), used by ``benchmarks/eval_throughput.py``
     wall_time_s: float = 0.0
@@ -129,12 +161,10 @@ def run_episode(task: EpisodeTask) -> EpisodeResult:
             video = VideoRecorder(env, task.video_path, fps=1.0 / info["dt_s"])
             video.capture()
         agent.reset(env.observation_space, env.action_space, info)
-        times: list[float] = []
+        times = StepTimes()
         total_reward, steps = 0.0, 0
         while True:
-            t0 = time.perf_counter()
-            action = agent.act(obs)
-            times.append(time.perf_counter() - t0)
+            action = times.act(agent, obs)
             obs, reward, terminated, truncated, info = env.step(action)
             if video is not None:
                 video.capture()
@@ -146,8 +176,7 @@ def run_episode(task: EpisodeTask) -> EpisodeResult:
         if video is not None:
             video.close()
         env.close()
-    stats = dict(agent.stats())
-    ms = np.asarray(times) * 1e3
+    stats = agent.stats()
     row: dict[str, Any] = {
         "scenario": task.scenario,
         "agent": task.agent.name,
@@ -157,15 +186,12 @@ def run_episode(task: EpisodeTask) -> EpisodeResult:
         **info["episode_metrics"],
         "return": total_reward,
         "decision_steps": steps,
-        "step_time_ms_mean": float(ms.mean()),
-        "step_time_ms_p95": float(np.percentile(ms, 95)),
-        "step_time_ms_max": float(ms.max()),
-        "solver_failures": float(stats.get("solver_failures", 0.0)),
-        "fallbacks": float(stats.get("fallbacks", 0.0)),
-        # decisions braking at full authority without a plan (agents.safety; MPC agents only)
-        "emergency_brakes": float(stats.get("emergency_brakes", 0.0)),
-        # QPs re-solved on a rebuilt solver after a failed attempt (AM agents; 0 elsewhere)
-        "solver_retries": float(stats.get("solver_retries", 0.0)),
+        **times.columns(),
+        # the AgentStats counters of the results table (their meaning: agents.base.AgentStats)
+        "solver_failures": float(stats.solver_failures),
+        "fallbacks": float(stats.fallbacks),
+        "emergency_brakes": float(stats.emergency_brakes),
+        "solver_retries": float(stats.solver_retries),
     }
     return EpisodeResult(task, row, info.get("episode_trace"), stats, time.perf_counter() - start)
 

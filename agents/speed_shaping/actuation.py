@@ -39,7 +39,6 @@ of the env in acceleration mode (:func:`agents.actuator_id.identify_from_info`);
 from __future__ import annotations
 
 import math
-import time
 from collections import deque
 from dataclasses import dataclass
 from typing import Any
@@ -163,26 +162,3 @@ def to_env_action(view: SceneView, scale: ActionScale, accel_cmd: float, lane_ke
     """Normalized float32 action; with a steering channel, hold the current lane centre."""
     return lane_keeping_action(view, scale, accel_cmd, lane_keeping)
 
-
-class StepTimer:
-    """Wall-clock time of each ``act`` call [ms]: mean, p95, max for ``stats()``."""
-
-    def __init__(self) -> None:
-        self.samples_ms: list[float] = []
-        self._t0 = 0.0
-
-    def start(self) -> None:
-        self._t0 = time.perf_counter()
-
-    def stop(self) -> None:
-        self.samples_ms.append(1e3 * (time.perf_counter() - self._t0))
-
-    def stats(self) -> dict[str, float]:
-        if not self.samples_ms:
-            return {"step_time_ms_mean": 0.0, "step_time_ms_p95": 0.0, "step_time_ms_max": 0.0}
-        s = np.asarray(self.samples_ms)
-        return {
-            "step_time_ms_mean": float(s.mean()),
-            "step_time_ms_p95": float(np.percentile(s, 95)),
-            "step_time_ms_max": float(s.max()),
-        }

@@ -19,7 +19,7 @@ counted in :meth:`stats`), in this order:
 2. otherwise the shared *emergency brake* (:mod:`agents.safety`): the action space's minimum
    (full braking authority, e.g. -6 m/s^2), lane kept, counted as ``emergency_brakes``; with
    ``safety.emergency_brake: false``, *maximum braking within the hard limit*: command ``a_min``
-   (counted as a fallback, ``fallbacks_max_braking``).
+   (counted as a fallback, ``fallbacks_braking``).
 
 Variants (registry names): ``speed-shaping-mpc`` (multiple slack), ``speed-shaping-mpc-constant-
 slack`` (one slack per horizon), ``mpc-no-penalty`` (hard constraints only).
@@ -33,22 +33,22 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from agents.base import action_scale_for
+from agents.base import AgentStats, action_scale_for
 from agents.safety import EmergencyBrake
 from agents.speed_shaping.actuation import (
     DeadTimePredictor,
     LagModel,
-    StepTimer,
     lag_compensated_command,
     plan_accel_at,
     plan_state_at,
     resolve_lag,
     to_env_action,
 )
-from agents.speed_shaping.config import SpeedShapingConfig, load_config
+from agents.speed_shaping.config import SpeedShapingConfig
 from agents.speed_shaping.mpc import MPCSolution, SpeedShapingMPC
 from agents.speed_shaping.reference import Reference, build_reference, time_grid
 from av_mpc_env.action_scale import ActionScale
+from av_mpc_env.config import from_dict
 from av_mpc_env.scene import SceneView
 
 #: Tolerance when checking an old plan against the current limits [m] and [m/s].
@@ -56,7 +56,7 @@ PLAN_TOL = 0.05
 
 
 @dataclass(frozen=True)
-class Plan:
+class JerkPlan:
     """A successful MPC plan: initial state (3,), jerk (N,), decision index, ego x [m] then."""
 
     x0: np.ndarray
@@ -86,11 +86,9 @@ class SpeedShapingAgent:
 
     def _reset_counters(self) -> None:
         self._step = 0
-        self._plan: Plan | None = None
+        self._plan: JerkPlan | None = None
         self.n_solves = self.n_failures = self.n_shifted = self.n_braking = 0
-        self.solve_ms: list[float] = []
         self._qp_fallbacks0 = self._qp_fallbacks()
-        self.timer = StepTimer()
         self.emergency.reset()
 
     def _qp_fallbacks(self) -> int:
@@ -108,7 +106,6 @@ class SpeedShapingAgent:
     def act(self, obs: Any) -> np.ndarray:
         """One decision; returns a float32 action in ``Box(-1, 1, shape)``."""
         assert self.scale is not None, "call reset() first"
-        self.timer.start()
         view = SceneView(obs)
         accel_cmd = self._decide(view)
         if accel_cmd is None:
@@ -117,7 +114,6 @@ class SpeedShapingAgent:
             action = to_env_action(view, self.scale, accel_cmd, self.cfg.lane_keeping)
         self.predictor.push(self.scale.to_physical(action)[0])  # what the actuator receives
         self._step += 1
-        self.timer.stop()
         return action
 
     def _decide(self, view: SceneView) -> float | None:
@@ -133,10 +129,9 @@ class SpeedShapingAgent:
         x_ref = np.vstack([ref.d_t, ref.v_t, ref.a_t])
         sol = self.mpc.solve(x0, x_ref, self._distance_limit(ref, x0), ref.v_bar[1:])
         self.n_solves += 1
-        self.solve_ms.append(1e3 * sol.solve_time_s)
         self.last_reference, self.last_solution = ref, sol
         if sol.ok and sol.u is not None:
-            self._plan = Plan(x0, sol.u.copy(), self._step, view.ego("x_m"))
+            self._plan = JerkPlan(x0, sol.u.copy(), self._step, view.ego("x_m"))
             a_plan, _ = plan_accel_at(x0[2], sol.u, c.dt_h, self.dt)
             return lag_compensated_command(a0, a_plan, self.dt, self.lag.tau_s)
         self.n_failures += 1
@@ -174,7 +169,7 @@ class SpeedShapingAgent:
         self.n_braking += 1
         return self.cfg.mpc.a_min_mps2
 
-    def _plan_usable(self, plan: Plan, view: SceneView, ref: Reference) -> bool:
+    def _plan_usable(self, plan: JerkPlan, view: SceneView, ref: Reference) -> bool:
         """Recent, still covering the next decision, and within the current limits."""
         age = self._step - plan.step
         age_t = age * self.dt
@@ -185,44 +180,39 @@ class SpeedShapingAgent:
         d_now = states[0] - (view.ego("x_m") - plan.x_abs_m)
         return bool(np.all(d_now <= ref.d_bar[k] + PLAN_TOL) and np.all(states[1] <= ref.v_bar[k] + PLAN_TOL))
 
-    def stats(self) -> dict[str, float]:
-        """Solver and timing counters since the last reset."""
-        out = {
-            "solves": float(self.n_solves),
-            "solver_failures": float(self.n_failures),
-            "fallbacks": float(self.n_shifted + self.n_braking),
-            "fallbacks_shifted_plan": float(self.n_shifted),
-            "fallbacks_max_braking": float(self.n_braking),
-            "emergency_brakes": float(self.emergency.count),
-            "solve_time_ms_mean": float(np.mean(self.solve_ms)) if self.solve_ms else 0.0,
-            "actuator_tau_s": float(self.lag.tau_s),
-            "actuator_dead_time_s": float(self.lag.dead_time_s),
-            "actuator_identified": 1.0 if self.lag.identified else 0.0,
-            # QP solves the fallback backend of the chain (e.g. dense+clarabel) took over
-            "qp_backend_fallbacks": float(self._qp_fallbacks() - self._qp_fallbacks0),
-        }
-        out.update(self.timer.stats())
-        return out
+    def stats(self) -> AgentStats:
+        """Solver and fallback counters since the last reset (braking at ``a_min``:
+        ``fallbacks_braking``)."""
+        return AgentStats(
+            solves=self.n_solves,
+            solver_failures=self.n_failures,
+            fallbacks_shifted_plan=self.n_shifted,
+            fallbacks_braking=self.n_braking,
+            emergency_brakes=self.emergency.count,
+            qp_backend_fallbacks=self._qp_fallbacks() - self._qp_fallbacks0,
+            actuator_tau_s=float(self.lag.tau_s),
+            actuator_dead_time_s=float(self.lag.dead_time_s),
+            actuator_identified=bool(self.lag.identified),
+        )
 
 
-def _make(config: dict[str, Any] | None, slack: str, where: str) -> SpeedShapingAgent:
-    cfg = load_config(SpeedShapingConfig, config, where)
-    return SpeedShapingAgent(cfg, slack)
+def _make_speed_shaping(config: dict[str, Any] | None, slack: str, where: str) -> SpeedShapingAgent:
+    return SpeedShapingAgent(from_dict(SpeedShapingConfig, dict(config or {}), where), slack)
 
 
 def make_multiple_slack(config: dict[str, Any] | None = None) -> SpeedShapingAgent:
     """The proposed method: one slack per horizon step (``speed-shaping-mpc``)."""
-    return _make(config, "multiple", "speed-shaping-mpc config")
+    return _make_speed_shaping(config, "multiple", "speed-shaping-mpc config")
 
 
 def make_constant_slack(config: dict[str, Any] | None = None) -> SpeedShapingAgent:
     """Eq. (18)-(19): one slack shared by the horizon (``speed-shaping-mpc-constant-slack``)."""
-    return _make(config, "constant", "speed-shaping-mpc-constant-slack config")
+    return _make_speed_shaping(config, "constant", "speed-shaping-mpc-constant-slack config")
 
 
 def make_no_penalty(config: dict[str, Any] | None = None) -> SpeedShapingAgent:
     """MPC without penalty: hard constraints (8)-(11) only (``mpc-no-penalty``)."""
-    return _make(config, "none", "mpc-no-penalty config")
+    return _make_speed_shaping(config, "none", "mpc-no-penalty config")
 
 
 __all__ = ["SpeedShapingAgent", "make_constant_slack", "make_multiple_slack", "make_no_penalty"]

@@ -10,12 +10,11 @@ Units: SI (m, s, m/s, m/s^2, m/s^3).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
 
 from agents.actuator_id import SysIdConfig
 from agents.qp.backends import CHAINS
 from agents.safety import SafetyConfig
-from av_mpc_env.config import ConfigError, from_dict, spec
+from av_mpc_env.config import ConfigError, spec
 
 #: Slack variants of the soft constraints (12)-(13).
 SLACK_VARIANTS = ("multiple", "constant", "none")
@@ -168,7 +167,3 @@ class PDConfig:
     actuator_tau_s: float = spec(0.5, lo=0.0, hi=5.0, doc="actuator time constant to compensate; 0 disables")
     lane_keeping: bool = spec(True, doc="steer to the current lane centre when the action has steering")
 
-
-def load_config(cls: type, config: dict[str, Any] | None, where: str) -> Any:
-    """Build ``cls`` from a merged YAML dict; ConfigError names ``where`` and the key."""
-    return from_dict(cls, dict(config or {}), where)

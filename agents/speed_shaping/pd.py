@@ -20,11 +20,12 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from agents.base import action_scale_for
-from agents.speed_shaping.actuation import StepTimer, lag_compensated_command, to_env_action
-from agents.speed_shaping.config import PDConfig, load_config
+from agents.base import AgentStats, action_scale_for
+from agents.speed_shaping.actuation import lag_compensated_command, to_env_action
+from agents.speed_shaping.config import PDConfig
 from agents.speed_shaping.reference import build_reference, time_grid
 from av_mpc_env.action_scale import ActionScale
+from av_mpc_env.config import from_dict
 from av_mpc_env.scene import SceneView
 
 #: Comfortable deceleration used only for the reference's speed limit when above it [m/s^2].
@@ -42,13 +43,11 @@ class PDAgent:
         self.scale: ActionScale | None = None
         self.dt = 0.1
         self._e_prev: float | None = None
-        self.timer = StepTimer()
 
     def reset(self, observation_space: gym.Space, action_space: gym.Space, info: dict) -> None:
         self.scale = action_scale_for(action_space, info)
         self.dt = float(info.get("dt_s", 0.1))
         self._e_prev = None
-        self.timer = StepTimer()
 
     def jerk(self, a_target: float, a: float) -> float:
         """Eq. (17): jerk [m/s^3] from the target and measured acceleration [m/s^2]."""
@@ -59,22 +58,18 @@ class PDAgent:
 
     def act(self, obs: Any) -> np.ndarray:
         assert self.scale is not None, "call reset() first"
-        self.timer.start()
         view = SceneView(obs)
         ref = build_reference(view, self.t_grid, self.cfg.reference, A_S_MIN)
         a = view.ego("accel_mps2")
         u = self.jerk(float(ref.a_t[0]), a)
         accel_cmd = lag_compensated_command(a, a + u * self.dt, self.dt, self.cfg.actuator_tau_s)
-        action = to_env_action(view, self.scale, accel_cmd, self.cfg.lane_keeping)
-        self.timer.stop()
-        return action
+        return to_env_action(view, self.scale, accel_cmd, self.cfg.lane_keeping)
 
-    def stats(self) -> dict[str, float]:
-        out = {"solves": 0.0, "solver_failures": 0.0, "fallbacks": 0.0}
-        out.update(self.timer.stats())
-        return out
+    def stats(self) -> AgentStats:
+        """No solver, no fallbacks: all counters 0; the actuator tau it compensates."""
+        return AgentStats(actuator_tau_s=self.cfg.actuator_tau_s)
 
 
 def make_pd(config: dict[str, Any] | None = None) -> PDAgent:
     """Factory for the registry name ``pd``."""
-    return PDAgent(load_config(PDConfig, config, "pd config"))
+    return PDAgent(from_dict(PDConfig, dict(config or {}), "pd config"))
