@@ -11,7 +11,7 @@ import numpy as np
 import av_mpc_env  # noqa: F401  (registers the scenarios)
 
 
-def run_episode(
+def run_policy(
     env: gym.Env, policy: Callable[[Any], np.ndarray], seed: int = 0, max_steps: int = 10_000
 ) -> tuple[dict[str, Any], list[Any]]:
     """Run one episode; returns (final info, observations)."""

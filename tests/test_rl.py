@@ -103,7 +103,7 @@ def test_bad_algo_and_bad_config(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="learning_rat"):
         rl.train("ppo", "cut-in", 10, seed=0, out_dir=tmp_path, config={"train": {"learning_rat": 1e-3}})
     with pytest.raises(ConfigError, match="ent_coef"):
-        rl.load_config("sac", {"train": {"ent_coef": "often"}})
+        rl.load_rl_config("sac", {"train": {"ent_coef": "often"}})
     with pytest.raises(ConfigError, match="unknown scenario"):
         rl.train("ppo", "no-such-scenario", 10, seed=0, out_dir=tmp_path)
     assert not list(tmp_path.iterdir())  # nothing trained or saved on a bad request
@@ -118,7 +118,7 @@ def test_observation_space_mismatch_is_a_clear_error(ppo_model: Path) -> None:
 
 
 def test_default_configs_validate() -> None:
-    ppo, sac = rl.load_config("ppo"), rl.load_config("sac")
+    ppo, sac = rl.load_rl_config("ppo"), rl.load_rl_config("sac")
     assert ppo.train.total_timesteps == sac.train.total_timesteps == 200_000
     assert ppo.model_dir == sac.model_dir == "models"
 

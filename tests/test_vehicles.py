@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import av_mpc_env
-from tests.helpers import run_episode
+from tests.helpers import run_policy
 
 
 def _make(scenario: str = "leader-braking", **config) -> gym.Env:
@@ -35,7 +35,7 @@ def test_no_vehicle_reverses_when_braking_to_a_stop() -> None:
     env = _make(vehicles=[{"lane": 1, "x_m": 30.0, "speed_mps": 5.0, "timeline": [{"t_s": 0.0, "accel_mps2": -6.0}]}],
                 observation={"type": "scene"})
     brake = env.unwrapped.action_scale.to_action(-6.0, 0.0)
-    info, observations = run_episode(env, lambda obs: brake)
+    info, observations = run_policy(env, lambda obs: brake)
     speeds = [o["ego"][3] for o in observations] + [o["vehicles"][0][4] for o in observations]
     assert min(speeds) == 0.0
     assert all(s >= 0.0 for s in speeds)
@@ -60,7 +60,7 @@ def test_scripted_cut_in_completes_its_lane_change() -> None:
 def test_collision_is_detected_and_reported() -> None:
     env = _make()  # leader brakes to 8 m/s, the ego keeps full throttle
     go = env.unwrapped.action_scale.to_action(4.0, 0.0)
-    info, _ = run_episode(env, lambda obs: go)
+    info, _ = run_policy(env, lambda obs: go)
     assert info["crashed"] is True
     m = info["episode_metrics"]
     assert m["collision"] == 1.0
@@ -71,13 +71,13 @@ def test_collision_is_detected_and_reported() -> None:
 def test_leaving_the_road_is_reported_and_ends_the_episode() -> None:
     env = gym.make("av_mpc_env/cut-in-v0")
     steer_right = env.unwrapped.action_scale.to_action(0.0, -0.2)  # towards y < 0: off the road
-    info, _ = run_episode(env, lambda obs: steer_right)
+    info, _ = run_policy(env, lambda obs: steer_right)
     m = info["episode_metrics"]
     assert m["off_road"] == 1.0 and m["collision"] == 0.0
     assert env.unwrapped.decision_steps < env.unwrapped.cfg.max_decisions  # terminated early
     env = gym.make("av_mpc_env/cut-in-v0")
     hold = env.unwrapped.action_scale.to_action(0.0, 0.0)
-    assert run_episode(env, lambda obs: hold)[0]["episode_metrics"]["off_road"] == 0.0
+    assert run_policy(env, lambda obs: hold)[0]["episode_metrics"]["off_road"] == 0.0
 
 
 def test_ego_state_is_readable_on_the_vehicle_and_in_the_scene() -> None:

@@ -19,21 +19,21 @@ from agents.safety import SafetyConfig
 from av_mpc_env.config import ConfigError, from_dict, spec
 
 __all__ = [
+    "AMActuatorModelConfig",
     "AMConfig",
-    "ActuatorConfig",
+    "AMTaskConfig",
     "ConfigError",
     "CostConfig",
     "IterationConfig",
     "LimitsConfig",
     "ObstacleConfig",
     "SysIdConfig",
-    "TaskConfig",
     "load_am_config",
 ]
 
 
 @dataclass(frozen=True)
-class ActuatorConfig:
+class AMActuatorModelConfig:
     """Commanded -> actual velocity model used *inside* the MPC.
 
     ``model``:
@@ -144,7 +144,7 @@ class IterationConfig:
 
 
 @dataclass(frozen=True)
-class TaskConfig:
+class AMTaskConfig:
     """When to come back after an overtake [ours; the task only names the two lanes]: once the
     ego has reached ``target_lane``, it targets ``return_lane`` as soon as no vehicle in that
     lane comes within [-clear_behind, +clear_ahead] of the ego (centre distance) over the
@@ -170,13 +170,13 @@ class AMConfig:
         doc="[paper] per_step: one collision / road / stop slack per step; [ours] per_family: one "
         "per family over the horizon, weighted by N (a condensed layer QP has N + 3 variables)",
     )
-    actuator: ActuatorConfig = field(default_factory=ActuatorConfig)
+    actuator: AMActuatorModelConfig = field(default_factory=AMActuatorModelConfig)
     limits: LimitsConfig = field(default_factory=LimitsConfig)
     cost: CostConfig = field(default_factory=CostConfig)
     obstacles: ObstacleConfig = field(default_factory=ObstacleConfig)
     iteration: IterationConfig = field(default_factory=IterationConfig)
     sysid: SysIdConfig = field(default_factory=SysIdConfig)
-    task: TaskConfig = field(default_factory=TaskConfig)
+    task: AMTaskConfig = field(default_factory=AMTaskConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
 
     def validate(self, where: str) -> None:

@@ -60,10 +60,9 @@ import gymnasium as gym
 import numpy as np
 
 import av_mpc_env
-from agents.base import AgentStats
-from av_mpc_env.config import ConfigError, deep_merge, from_dict, load_yaml, spec, to_dict
+from agents.base import AgentStats, load_agent_config
+from av_mpc_env.config import ConfigError, deep_merge, from_dict, spec, to_dict
 from av_mpc_env.env_config import RandomRange
-from av_mpc_env.resources import config_path
 
 ALGOS: tuple[str, ...] = ("ppo", "sac")
 OBSERVATION_TYPE = "kinematics"
@@ -203,12 +202,12 @@ def _check_algo(algo: str) -> str:
     return key
 
 
-def load_config(algo: str, overrides: dict[str, Any] | None = None) -> PPOAgentConfig | SACAgentConfig:
-    """The validated config of ``algo``: ``configs/agents/<algo>.yaml`` merged with ``overrides``."""
+def load_rl_config(algo: str, overrides: dict[str, Any] | None = None) -> PPOAgentConfig | SACAgentConfig:
+    """The validated config of ``algo``: its agent config (``configs/agents/<algo>.yaml``)
+    merged with ``overrides``."""
     algo = _check_algo(algo)
-    path = config_path("agents", f"{algo}.yaml")
-    data = deep_merge(load_yaml(path), overrides or {})
-    return from_dict(_AGENT_CONFIGS[algo], data, where=path.name)
+    data = deep_merge(load_agent_config(algo), overrides or {})
+    return from_dict(_AGENT_CONFIGS[algo], data, where=f"{algo}.yaml")
 
 
 # ---------------------------------------------------------------------------- SB3 access
@@ -285,10 +284,8 @@ def train(
     algo = _check_algo(algo)
     cls = _algo_class(algo)
     if agent_config:
-        from agents.base import load_agent_config  # noqa: PLC0415
-
         config = deep_merge(load_agent_config(agent_config), config or {})
-    cfg = load_config(algo, config)
+    cfg = load_rl_config(algo, config)
     tc = cfg.train
     budget = tc.total_timesteps if steps is None else int(steps)
     if budget < 1:
@@ -550,7 +547,7 @@ def make_ppo(config: dict[str, Any]) -> ScenarioModelAgent:
 
 def make_ppo_dr(config: dict[str, Any]) -> ScenarioModelAgent:
     """``ppo-dr``: PPO trained with domain randomization (``ppo-dr.yaml`` over ``ppo.yaml``)."""
-    return ScenarioModelAgent("ppo", load_config("ppo", config))
+    return ScenarioModelAgent("ppo", load_rl_config("ppo", config))
 
 
 def make_sac(config: dict[str, Any]) -> ScenarioModelAgent:
@@ -560,6 +557,6 @@ def make_sac(config: dict[str, Any]) -> ScenarioModelAgent:
 
 __all__ = [
     "ALGOS", "LoadConfig", "PPOAgentConfig", "PPOTrainConfig", "RLAgent", "SACAgentConfig",
-    "SACTrainConfig", "ScenarioModelAgent", "load_config", "load_rl_agent", "make_ppo", "make_sac",
+    "SACTrainConfig", "ScenarioModelAgent", "load_rl_agent", "load_rl_config", "make_ppo", "make_sac",
     "make_training_env", "model_filename", "train", "train_command",
 ]

@@ -51,13 +51,13 @@ def package_version() -> str:
         return "unknown (not installed)"
 
 
-def _plain(text: str) -> str:
+def _without_markup(text: str) -> str:
     """Help text without reStructuredText markup (``code`` -> code)."""
     return text.replace("``", "")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="av-mpc", description=_plain(__doc__), formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(prog="av-mpc", description=_without_markup(__doc__), formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--version", action="version", version=f"av-mpc {package_version()}")
     sub = parser.add_subparsers(dest="command", metavar="{evaluate,train,report}")
 

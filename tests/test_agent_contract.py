@@ -1,0 +1,70 @@
+"""The agent contract of ``agents/base.py``: AgentStats, registry errors, unique names."""
+
+from __future__ import annotations
+
+import ast
+import collections
+from pathlib import Path
+
+import gymnasium as gym
+import pytest
+
+from agents import AgentStats, make_agent
+from agents.base import load_agent_config
+from agents.evaluation.runner import StepTimes
+from av_mpc_env.config import ConfigError
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_fallbacks_are_shifted_plan_plus_braking() -> None:
+    s = AgentStats(solver_failures=3, fallbacks_shifted_plan=1, fallbacks_braking=1, emergency_brakes=1)
+    assert s.fallbacks == 2
+    d = s.as_dict()
+    assert d["fallbacks"] == 2.0 and d["emergency_brakes"] == 1.0 and d["actuator_identified"] == 0.0
+
+
+def test_negative_counter_is_rejected() -> None:
+    with pytest.raises(ValueError, match="fallbacks_braking must be >= 0"):
+        AgentStats(fallbacks_braking=-1)
+
+
+def test_unknown_agent_is_a_config_error() -> None:
+    with pytest.raises(ConfigError, match="unknown agent 'nope'; available agents:"):
+        load_agent_config("nope")
+    with pytest.raises(ConfigError, match="unknown agent 'nope'"):
+        make_agent("nope")
+
+
+def test_rule_agent_reports_zero_counters_and_the_runner_times_act() -> None:
+    env = gym.make("av_mpc_env/cut-in-v0", config={"observation": {"type": "scene"}})
+    obs, info = env.reset(seed=0)
+    agent = make_agent("idm-follower")
+    agent.reset(env.observation_space, env.action_space, info)
+    times = StepTimes()
+    for _ in range(3):
+        obs, *_ = env.step(times.act(agent, obs))
+    env.close()
+    assert agent.stats() == AgentStats()
+    cols = times.columns()
+    assert len(times.wall_s) == len(times.cpu_s) == 3
+    assert 0.0 < cols["step_time_ms_mean"] <= cols["step_time_ms_max"]
+
+
+def _module_level_names(package: str) -> dict[str, set[str]]:
+    """Public class and function names defined at module level -> the modules defining them."""
+    defs: dict[str, set[str]] = collections.defaultdict(set)
+    for path in sorted((ROOT / package).rglob("*.py")):
+        for node in ast.parse(path.read_text(encoding="utf-8")).body:
+            if isinstance(node, (ast.ClassDef, ast.FunctionDef)) and not node.name.startswith("_"):
+                defs[node.name].add(str(path.relative_to(ROOT)))
+    return defs
+
+
+def test_agents_names_are_unique_and_do_not_shadow_env_names() -> None:
+    """One name, one meaning: no public class/function name is defined in two modules of
+    ``agents/``, nor in ``agents/`` and ``av_mpc_env/`` (e.g. two ``ActuatorConfig``)."""
+    agents, env = _module_level_names("agents"), _module_level_names("av_mpc_env")
+    twice = {n: sorted(m) for n, m in agents.items() if len(m) > 1}
+    clash = {n: sorted(agents[n] | env[n]) for n in agents.keys() & env.keys()}
+    assert not twice and not clash, (twice, clash)
