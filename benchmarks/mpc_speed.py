@@ -1,8 +1,7 @@
 """Time per solve of the speed-shaping MPC on every QP backend (agents.qp), in one run.
 
 Instances: the observations of one closed-loop episode of ``av_mpc_env/cut-in-v0`` driven by
-the multiple-slack agent (falls back to the toy cut-in of :mod:`agents.speed_shaping.toy` if
-the environment cannot be made). Every method solves the *same* QPs, for N = 30, 50, 100 with
+the multiple-slack agent. Every method solves the *same* QPs, for N = 30, 50, 100 with
 the 7 s horizon. Methods:
 
   fast/<chain>    ``SpeedShapingMPC.solve`` on the fast path (:class:`agents.qp.ParametricQP`:
@@ -31,40 +30,35 @@ from collections.abc import Callable
 from dataclasses import replace
 
 import cvxpy as cp
+import gymnasium as gym
 import numpy as np
 
+import av_mpc_env  # noqa: F401  (registers the scenarios)
 from agents.speed_shaping.agent import make_multiple_slack
 from agents.speed_shaping.config import MPCConfig, ReferenceConfig
 from agents.speed_shaping.mpc import SpeedShapingMPC
 from agents.speed_shaping.reference import build_reference, time_grid
-from agents.speed_shaping.toy import ToyCutIn, toy_info, toy_spaces
 from av_mpc_env.scene import SceneView
 
 #: The fast-path chains compared (agents.qp.CHAINS).
 CHAINS = ("clarabel", "piqp", "dense", "dense+clarabel")
 
 
-def record_instances() -> tuple[list, str]:
-    """Observations of one closed-loop cut-in episode (env if available, else the toy)."""
+def record_instances() -> tuple[list, tuple]:
+    """Observations of one closed-loop ``av_mpc_env/cut-in-v0`` episode (seed 0), and the
+    (observation space, action space, reset info) an agent is reset with."""
     agent = make_multiple_slack()
-    try:
-        import gymnasium as gym
-
-        import av_mpc_env  # noqa: F401
-
-        env = gym.make("av_mpc_env/cut-in-v0", config={"observation": {"type": "scene"}})
-        obs, info = env.reset(seed=0)
-        agent.reset(env.observation_space, env.action_space, info)
-        seen, done = [], False
-        while not done:
-            seen.append({k: v.copy() for k, v in obs.items()})
-            obs, _, term, trunc, info = env.step(agent.act(obs))
-            done = term or trunc
-        return seen, "av_mpc_env/cut-in-v0 (seed 0)"
-    except Exception as exc:  # noqa: BLE001 - the env is optional for this benchmark
-        print(f"env unavailable ({exc}); using the toy cut-in")
-        _, seen = ToyCutIn().run(agent, record_obs=True)
-        return seen, "toy cut-in"
+    env = gym.make("av_mpc_env/cut-in-v0", config={"observation": {"type": "scene"}})
+    obs, info = env.reset(seed=0)
+    reset_args = (env.observation_space, env.action_space, info)
+    agent.reset(*reset_args)
+    seen, done = [], False
+    while not done:
+        seen.append({k: v.copy() for k, v in obs.items()})
+        obs, _, term, trunc, _ = env.step(agent.act(obs))
+        done = term or trunc
+    env.close()
+    return seen, reset_args
 
 
 def qp_args(mpc: SpeedShapingMPC, obs) -> tuple:
@@ -83,7 +77,7 @@ def qp_args(mpc: SpeedShapingMPC, obs) -> tuple:
     return x0, np.vstack([ref.d_t, ref.v_t, ref.a_t]), ref.d_bar[1:], ref.v_bar[1:]
 
 
-def bench_n(n_steps: int, instances: list, n_rebuild: int) -> list[tuple[str, list[float], float, float, float]]:
+def bench_n(n_steps: int, instances: list, reset_args: tuple, n_rebuild: int) -> list[tuple[str, list[float], float, float, float]]:
     """All methods for one N, interleaved per instance (machine load hits all alike).
 
     :returns: rows (name, times [ms], max |u - u_cvxpy| [m/s^3], max relative objective
@@ -111,7 +105,7 @@ def bench_n(n_steps: int, instances: list, n_rebuild: int) -> list[tuple[str, li
     settings = qp.backends[0].settings
     u_var = fast["clarabel"].u
     agent = make_multiple_slack({"mpc": {"n_steps": n_steps}})
-    agent.reset(*toy_spaces(), toy_info())
+    agent.reset(*reset_args)
 
     def clarabel_new(i: int):
         d = datas[i]
@@ -185,11 +179,11 @@ def main() -> None:
         help="instances for the rebuild-every-step method",
     )
     opts = ap.parse_args()
-    instances, source = record_instances()
+    instances, reset_args = record_instances()
     instances = instances[: opts.instances]
-    print(f"instances: {len(instances)} from {source}; horizon 7 s; times in ms per solve")
+    print(f"instances: {len(instances)} from av_mpc_env/cut-in-v0 (seed 0); horizon 7 s; times in ms per solve")
     for n_steps in opts.steps:
-        rows = bench_n(n_steps, instances, opts.rebuild)
+        rows = bench_n(n_steps, instances, reset_args, opts.rebuild)
         base = statistics.median(rows[0][1])  # fast/clarabel: the Clarabel step
         print(f"\nN = {n_steps} (dt_h = {7.0 / n_steps:.3f} s)")
         print(

@@ -7,9 +7,9 @@ import pytest
 
 from agents import AgentStats, make_agent
 from agents.am_mpc.config import ConfigError, load_am_config
-from agents.am_mpc.instances import free_road_instance
 from agents.am_mpc.model import MotionModel
 from agents.am_mpc.mpc import RecedingHorizonMPC
+from tests.am_instances import free_road_instance
 from tests.helpers import run_agent
 
 
@@ -141,7 +141,7 @@ class _FailOnce:
 
 @pytest.mark.parametrize("layer", ["angular", "velocity"])
 def test_failed_update_solve_is_retried_on_a_rebuilt_solver(layer):
-    from agents.am_mpc.instances import lane_change_instance
+    from tests.am_instances import lane_change_instance
 
     model = MotionModel(load_am_config({"actuator": {"model": "first_order"}}))
     mpc = RecedingHorizonMPC(model)
@@ -179,7 +179,7 @@ def _fail_on_call(layer, call: int):
 
 @pytest.mark.parametrize("method, layer", [("am", "angular"), ("am", "velocity"), ("joint", "layer")])
 def test_failure_after_the_first_iteration_keeps_the_last_iterate(method, layer):
-    from agents.am_mpc.instances import lane_change_instance
+    from tests.am_instances import lane_change_instance
 
     base = {"actuator": {"model": "first_order"}, "method": method}
     one = MotionModel(load_am_config({**base, "iteration": {"max_iterations": 1}}))
@@ -209,8 +209,8 @@ def test_failure_after_the_first_iteration_keeps_the_last_iterate(method, layer)
 
 
 def test_obstacles_are_predicted_at_constant_acceleration_until_stop_by_default():
-    from agents.speed_shaping.toy import make_scene
     from av_mpc_env.scene import SceneView
+    from tests.toy_scenes import make_scene
 
     lead = {"x_m": 30.0, "y_m": 0.0, "speed_mps": 6.0, "accel_mps2": -3.0}  # stops after 2 s, 6 m
     view = SceneView(make_scene({"x_m": 0.0, "speed_mps": 10.0}, [lead]))

@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 
 from agents.am_mpc.config import load_am_config
-from agents.am_mpc.instances import free_road_instance
 from agents.am_mpc.joint import JointLayer
 from agents.am_mpc.layers import AngularLayer, VelocityLayer, localize
 from agents.am_mpc.model import MotionModel, total_cost
+from tests.am_instances import free_road_instance
 
 
 def qp_objective_at(layer, plan) -> float:

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 from agents.am_mpc.config import load_am_config
-from agents.am_mpc.instances import following_instance, free_road_instance, lane_change_instance
 from agents.am_mpc.joint import JointLayer, JointSCP
 from agents.am_mpc.layers import AngularLayer, VelocityLayer, localize
 from agents.am_mpc.model import MotionModel, collision_violation, ellipse_g, total_cost
 from agents.am_mpc.mpc import AlternatingMinimization
+from tests.am_instances import following_instance, free_road_instance, lane_change_instance
 
 
 @pytest.fixture(scope="module")

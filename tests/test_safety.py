@@ -9,14 +9,14 @@ import pytest
 
 from agents import make_agent
 from agents.am_mpc.config import load_am_config
-from agents.am_mpc.instances import free_road_instance
 from agents.am_mpc.joint import SolveInfo
 from agents.am_mpc.model import MotionModel, Obstacles
 from agents.am_mpc.mpc import RecedingHorizonMPC
 from agents.safety import EmergencyBrake, SafetyConfig
-from agents.speed_shaping.toy import make_scene, toy_info, toy_spaces
 from av_mpc_env.action_scale import ActionScale
 from av_mpc_env.scene import SceneView
+from tests.am_instances import free_road_instance
+from tests.toy_scenes import make_scene, toy_info, toy_spaces
 
 
 def _scale(mode: str, lateral: bool = True) -> ActionScale:

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from agents import make_agent
-from agents.speed_shaping.toy import ToyCutIn
 from tests.helpers import run_agent
+from tests.toy_scenes import ToyCutIn
 
 
 @pytest.mark.parametrize("name", ["speed-shaping-mpc", "speed-shaping-mpc-constant-slack", "mpc-no-penalty"])

@@ -17,8 +17,8 @@ from agents.speed_shaping.agent import make_multiple_slack, make_no_penalty
 from agents.speed_shaping.config import MPCConfig, PDConfig, ReferenceConfig, SpeedShapingConfig
 from agents.speed_shaping.mpc import SpeedShapingMPC
 from agents.speed_shaping.pd import make_pd
-from agents.speed_shaping.toy import make_scene, toy_info, toy_spaces
 from av_mpc_env.config import ConfigError, from_dict
+from tests.toy_scenes import make_scene, toy_info, toy_spaces
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs" / "agents"
 TOL = 1e-5

@@ -9,8 +9,8 @@ import pytest
 
 from agents.speed_shaping import reference as R
 from agents.speed_shaping.config import ReferenceConfig
-from agents.speed_shaping.toy import make_scene
 from av_mpc_env.scene import SceneView
+from tests.toy_scenes import make_scene
 
 CFG = ReferenceConfig()
 T = R.time_grid(7.0, 30)

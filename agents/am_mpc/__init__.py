@@ -15,7 +15,6 @@ Modules:
 * :mod:`~agents.am_mpc.sysid` — step-response identification of tau and dead time;
 * :mod:`~agents.am_mpc.agent` — the ``am-mpc``, ``am-mpc-no-actuator`` and ``joint-mpc``
   agents on the ``scene`` observation;
-* :mod:`~agents.am_mpc.instances` — constructed instances for tests and benchmarks.
 
 What is the paper and what is ours
 ----------------------------------

@@ -54,7 +54,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from agents.am_mpc.config import AMConfig, load_am_config
+from agents.am_mpc.config import AMConfig, ObstacleConfig, load_am_config
 from agents.am_mpc.model import Instance, MotionModel, Obstacles, Plan
 from agents.am_mpc.mpc import RecedingHorizonMPC
 from agents.am_mpc.sysid import ActuatorFit, identify_actuator
@@ -287,7 +287,8 @@ class AMAgent:
         t = np.arange(N + 1) * dt
         x, y = out.x.copy(), out.y.copy()
         a, b, present = out.a.copy(), out.b.copy(), out.present.copy()
-        e_len, e_wid, e_v = view.ego("length_m"), view.ego("width_m"), view.ego("speed_mps")
+        ego_size_m = (view.ego("length_m"), view.ego("width_m"))
+        e_v = view.ego("speed_mps")
         for slot, r in enumerate(rows[keep]):
             h, v = r[VEH["heading_rad"]], max(r[VEH["speed_mps"]], 0.0)
             if oc.prediction == "constant_acceleration":
@@ -300,8 +301,7 @@ class AMAgent:
             y[slot] = r[VEH["y_m"]] + math.sin(h) * dist_t
             ahead = r[VEH["x_m"]] >= ex
             follower_speed = e_v if ahead else v
-            a[slot] = math.sqrt(2.0) * (e_len + r[VEH["length_m"]]) / 2.0 + oc.margin_long_m + oc.headway_s * follower_speed
-            b[slot] = math.sqrt(2.0) * (e_wid + r[VEH["width_m"]]) / 2.0 + oc.margin_lat_m
+            a[slot], b[slot] = obstacle_ellipse_axes(ego_size_m, (r[VEH["length_m"]], r[VEH["width_m"]]), follower_speed, oc)
             present[slot] = True
         return Obstacles(x, y, a, b, present)
 
@@ -326,10 +326,27 @@ class AMAgent:
             actuator_identified=self.fit is not None,
         )
 
-def _warm_up_problem(model: MotionModel):
-    from agents.am_mpc.instances import free_road_instance  # noqa: PLC0415 - only for the warm-up solve
+def obstacle_ellipse_axes(
+    ego_size_m: tuple[float, float], size_m: tuple[float, float], follower_speed_mps: float, oc: ObstacleConfig
+) -> tuple[float, float]:
+    """Semi-axes (A, B) [m] of the ellipse the ego centre must stay out of (module doc, step 2).
 
-    inst = free_road_instance(model, v0=15.0, v_desired=20.0)
+    ``ego_size_m`` and ``size_m``: (length, width) [m] of the ego and the other vehicle;
+    ``follower_speed_mps``: the ego's speed for a vehicle ahead, the vehicle's for one behind.
+    """
+    a = math.sqrt(2.0) * (ego_size_m[0] + size_m[0]) / 2.0 + oc.margin_long_m + oc.headway_s * follower_speed_mps
+    b = math.sqrt(2.0) * (ego_size_m[1] + size_m[1]) / 2.0 + oc.margin_lat_m
+    return a, b
+
+
+def _warm_up_problem(model: MotionModel) -> tuple[Instance, Plan]:
+    """Free two-lane road (ego centre y in [-1, 5] m), 15 m/s wanting 20 m/s, no obstacles.
+
+    Arbitrary but fixed numbers: the solver's state after this solve is part of every episode.
+    """
+    obstacles = Obstacles.empty(model.config.obstacles.max_count, model.N)
+    inst = Instance(x0=0.0, y0=0.0, theta0=0.0, theta_d0=0.0, v0=15.0, a0=0.0, y_target=0.0, v_desired=20.0,
+                    y_min=-1.0, y_max=5.0, obstacles=obstacles)
     return inst, model.lane_following_plan(inst)
 
 

@@ -1,11 +1,12 @@
-"""Constructed ``scene`` observations and a toy closed loop, for tests and benchmarks.
+"""Test helpers: constructed ``scene`` observations and a toy closed loop.
 
 :func:`make_scene` builds one observation in the layout of :mod:`av_mpc_env.scene` without the
 simulator. :func:`toy_cut_in` runs an agent in a minimal copy of the paper's experiment: the ego
 (triple integrator behind a first-order acceleration lag) approaches a red stop line at 40 km/h
 and a vehicle braking at -1.47 m/s^2 cuts in from the adjacent lane mid-run. It is not the
 environment (no highway-env, no lateral motion other than the scripted cut-in); use
-``av_mpc_env/cut-in-v0`` for results.
+``av_mpc_env/cut-in-v0`` for results. The action is mapped back to an acceleration with the
+same :class:`~av_mpc_env.ActionScale` the reset ``info`` gives the agent.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from av_mpc_env.action_scale import ActionScale
 from av_mpc_env.scene import EGO, EGO_FIELDS, LANE_FIELDS, STOP_LINE_FIELDS, TASK_FIELDS, VEH, VEHICLE_FIELDS
 
 
@@ -84,7 +86,9 @@ class ToyCutIn:
     def run(self, agent: Any, record_obs: bool = False) -> tuple[dict[str, float], list[dict[str, np.ndarray]]]:
         """Closed loop; returns (metrics, observations seen by the agent if ``record_obs``)."""
         obs_space, act_space = toy_spaces(False)
-        agent.reset(obs_space, act_space, toy_info(self.dt_s, False))
+        info = toy_info(self.dt_s, False)
+        scale = ActionScale.from_info(info)
+        agent.reset(obs_space, act_space, info)
         x, v, a = 0.0, self.ego_speed_mps, 0.0  # a: actuator output; a_real: dv/dt as the env reports
         a_real = 0.0
         xl, vl, al = self.leader_x_m, self.leader_speed_mps, 0.0
@@ -100,8 +104,7 @@ class ToyCutIn:
             obs = make_scene(ego, [lead], stop_line_x_m=self.stop_line_x_m, time_s=t)
             if record_obs:
                 seen.append(obs)
-            cmd = float(agent.act(obs)[0])
-            a_cmd = cmd * 4.0 if cmd >= 0 else cmd * 6.0
+            a_cmd, _ = scale.to_physical(agent.act(obs))
             for _ in range(n_sub):
                 a += gain * (a_cmd - a)
                 v_new = max(v + a * self.sim_dt_s, 0.0)  # stops exactly at zero, never reverses

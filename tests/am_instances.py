@@ -1,26 +1,19 @@
-"""Constructed MPC instances (no simulator needed), for tests and quick benchmarks.
+"""Test helpers: constructed AM-MPC instances (no simulator needed).
 
 Each returns an :class:`~agents.am_mpc.model.Instance` with constant-velocity obstacles on
-the project's road (lane i centred at y = 4 i, width 4 m, ego 5 m x 2 m).
+the project's road (lane i centred at y = 4 i, width 4 m, every car 5 m x 2 m), the obstacle
+ellipses sized as the agent sizes them (:func:`agents.am_mpc.agent.obstacle_ellipse_axes`).
 """
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
+from agents.am_mpc.agent import obstacle_ellipse_axes
 from agents.am_mpc.model import Instance, MotionModel, Obstacles
 
 LANE_WIDTH_M = 4.0
 EGO_LENGTH_M, EGO_WIDTH_M = 5.0, 2.0
-
-
-def ellipse_axes(v_follower: float, margin_long: float = 1.0, margin_lat: float = 0.3, headway_s: float = 0.6) -> tuple[float, float]:
-    """Semi-axes (A, B) [m] for two 5 m x 2 m cars, as the agent computes them."""
-    a = math.sqrt(2.0) * EGO_LENGTH_M + margin_long + headway_s * v_follower
-    b = math.sqrt(2.0) * EGO_WIDTH_M + margin_lat
-    return a, b
 
 
 def constant_velocity_obstacles(model: MotionModel, vehicles: list[tuple[float, float, float]], ego_speed: float) -> Obstacles:
@@ -31,7 +24,8 @@ def constant_velocity_obstacles(model: MotionModel, vehicles: list[tuple[float, 
     x, y, a, b, present = obs.x.copy(), obs.y.copy(), obs.a.copy(), obs.b.copy(), obs.present.copy()
     for j, (x0, y0, v) in enumerate(vehicles[:M]):
         x[j], y[j] = x0 + v * t, np.full(N + 1, y0)
-        a[j], b[j] = ellipse_axes(ego_speed if x0 >= 0 else v)
+        car = (EGO_LENGTH_M, EGO_WIDTH_M)
+        a[j], b[j] = obstacle_ellipse_axes(car, car, ego_speed if x0 >= 0 else v, model.config.obstacles)
         present[j] = True
     return Obstacles(x, y, a, b, present)
 
