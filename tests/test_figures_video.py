@@ -111,3 +111,16 @@ def test_gif_fallback_and_missing_imageio_message(tmp_path, monkeypatch, capsys)
     assert main(["evaluate", "--agent", "idm", "--video", "--out", str(tmp_path / "x")]) == 2
     assert 'pip install "av-mpc[video]"' in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
+
+
+def test_scene_takes_bands_from_the_run_and_margins_from_the_agent_configs(tmp_path) -> None:
+    res = ResultsDir(tmp_path)
+    (tmp_path / "config").mkdir()
+    res.config_path("scenario-s").write_text(yaml.safe_dump({"metrics": {"comfort_jerk_mps3": [-2.0, 2.0]}}))
+    res.config_path("agent-mpc").write_text(yaml.safe_dump({"reference": {"d_bar_gap_m": 7.0}}))
+    res.config_path("agent-idm").write_text(yaml.safe_dump({"accel_max_mps2": 2.0}))
+    scene = Scene.of(res, "s", ("mpc", "idm"))
+    assert scene.bands["comfort_jerk_mps3"] == [-2.0, 2.0]
+    assert scene.bands["hard_accel_mps2"] == list(av_mpc_env.env_config.MetricsConfig().hard_accel_mps2)
+    assert (scene.lanes, scene.lane_width_m) == (2, 4.0)  # RoadConfig defaults: no road section saved
+    assert scene.leader_margins_m == {"mpc": 7.0, "idm": 0.0}

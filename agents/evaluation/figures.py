@@ -4,9 +4,11 @@
 agent):
 
 * running distance of the front bumper with each agent's own scene lines, in its colour: the
-  red stop line (dashed) and the leader's rear - 5 m (dotted), both from that agent's trace
-  (they differ between agents once a cut-in depends on the ego's motion, and each ends where
-  its episode ended);
+  red stop line (dashed) and the leader's rear minus the agent's distance margin (dotted: the
+  speed-shaping agents' ``reference.d_bar_gap_m``, 5 m by default, from the run's resolved agent
+  config; the rear itself for agents without one), both from that agent's trace (they differ
+  between agents once a cut-in depends on the ego's motion, and each ends where its episode
+  ended);
 * speed; acceleration with the comfort band and the hard limits; jerk with its band, the axis
   scaled to the data (the 99.5th percentile of |jerk| over all agents, at least 1.5 x the band)
   and every peak beyond it annotated with its value;
@@ -20,7 +22,7 @@ the same lateral scenarios, dots every second.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -28,36 +30,53 @@ import numpy as np
 import yaml
 
 from agents.evaluation.results import ResultsDir
+from av_mpc_env.config import to_dict
+from av_mpc_env.env_config import MetricsConfig, RoadConfig
+from av_mpc_env.vehicles import LaggedVehicle
 
-EGO_HALF_LENGTH_M = 2.5  # highway-env's vehicle length is 5 m
-LEADER_MARGIN_M = 5.0
+#: the ego's half length [m]: the scenarios build the ego as a LaggedVehicle (highway-env's car)
+EGO_HALF_LENGTH_M = LaggedVehicle.LENGTH / 2.0
 JERK_PERCENTILE = 99.5
-_DEFAULT_BANDS = {"comfort_accel_mps2": [-0.981, 0.981], "comfort_jerk_mps3": [-1.25, 0.909],
-                  "hard_accel_mps2": [-1.96, 1.471]}
 
 Trace = dict[str, np.ndarray]
 
 
 @dataclass(frozen=True)
 class Scene:
-    """What the figures need from a scenario's resolved config (``DIR/config/scenario-<s>.yaml``)."""
+    """What the figures need from a scenario's resolved config (``DIR/config/scenario-<s>.yaml``;
+    a key it lacks takes the env's default) and from the agents' (``DIR/config/agent-<a>.yaml``)."""
 
     lanes: int
     lane_width_m: float
     bands: dict[str, Any]
+    #: per agent label, how far behind the leader's rear bumper its dotted line is drawn [m]
+    leader_margins_m: dict[str, float] = field(default_factory=dict)
 
     @classmethod
-    def of(cls, res: ResultsDir, scenario: str) -> Scene:
-        path = res.path / "config" / f"scenario-{scenario}.yaml"
-        cfg = yaml.safe_load(path.read_text(encoding="utf-8")) if path.exists() else {}
-        road = cfg.get("road", {})
-        return cls(int(road.get("lanes", 2)), float(road.get("lane_width_m", 4.0)), cfg.get("metrics", _DEFAULT_BANDS))
+    def of(cls, res: ResultsDir, scenario: str, agents: tuple[str, ...] = ()) -> Scene:
+        cfg = _read_config(res, f"scenario-{scenario}")
+        road = {**to_dict(RoadConfig()), **cfg.get("road", {})}
+        bands = {**to_dict(MetricsConfig()), **cfg.get("metrics", {})}
+        margins = {a: _leader_margin_m(_read_config(res, f"agent-{a}")) for a in agents}
+        return cls(int(road["lanes"]), float(road["lane_width_m"]), bands, margins)
 
     def lane_of(self, y_m: np.ndarray) -> np.ndarray:
         return np.clip(np.round(y_m / self.lane_width_m), 0, self.lanes - 1).astype(int)
 
     def boundaries_m(self) -> np.ndarray:
         return (np.arange(self.lanes + 1) - 0.5) * self.lane_width_m
+
+
+def _read_config(res: ResultsDir, name: str) -> dict[str, Any]:
+    path = res.config_path(name)
+    data = yaml.safe_load(path.read_text(encoding="utf-8")) if path.exists() else None
+    return data if isinstance(data, dict) else {}
+
+
+def _leader_margin_m(agent_config: dict[str, Any]) -> float:
+    """The speed-shaping distance limit behind the leader (``reference.d_bar_gap_m``), else 0."""
+    reference = agent_config.get("reference")
+    return float(reference.get("d_bar_gap_m", 0.0)) if isinstance(reference, dict) else 0.0
 
 
 def changes_lane(traces: dict[str, Trace], scene: Scene) -> bool:
@@ -82,7 +101,7 @@ def make_figures(res: ResultsDir, experiment: dict[str, Any], summary: dict[str,
     crashed = {(r["scenario"], r["agent"], int(r["seed"])) for r in res.read_rows() if r.get("collision", 0) > 0}
     files = []
     for scenario, by_agent in summary.items():
-        scene = Scene.of(res, scenario)
+        scene = Scene.of(res, scenario, tuple(by_agent))
         for seed in seeds:
             read = {a: res.read_trace(scenario, a, seed) for a in by_agent}
             traces = {a: t for a, t in read.items() if t is not None and len(t["t_s"])}
@@ -119,7 +138,7 @@ def time_figure(traces: dict[str, Trace], scene: Scene, collided: set[str], late
         c = colors[name]
         front = tr["x_m"] + EGO_HALF_LENGTH_M
         axes[0].plot(tr["t_s"], front, color=c, label=name)
-        _scene_lines(axes[0], tr, c)
+        _scene_lines(axes[0], tr, c, scene.leader_margins_m.get(name, 0.0))
         axes[1].plot(tr["t_s"], tr["speed_mps"], color=c)
         axes[2].plot(tr["t_s"], tr["accel_mps2"], color=c)
         axes[3].plot(tr["t_s"], tr["jerk_mps3"], color=c, lw=0.8)
@@ -142,7 +161,7 @@ def time_figure(traces: dict[str, Trace], scene: Scene, collided: set[str], late
     axes[0].set_title(title)
     for ax in axes:
         ax.grid(alpha=0.3)
-    axes[0].legend(handles=_legend(axes[0], collided), fontsize=7, loc="lower right")
+    axes[0].legend(handles=_legend(axes[0], collided, scene, tuple(traces)), fontsize=7, loc="lower right")
     fig.tight_layout()
     return fig
 
@@ -176,22 +195,25 @@ def _colors(traces: dict[str, Trace]) -> dict[str, Any]:
     return {name: cycle[i % len(cycle)] for i, name in enumerate(traces)}
 
 
-def _scene_lines(ax: Any, tr: Trace, color: Any) -> None:
-    """This agent's red stop line and leader rear - 5 m, from its own trace."""
+def _scene_lines(ax: Any, tr: Trace, color: Any, margin_m: float) -> None:
+    """This agent's red stop line and leader rear - ``margin_m``, from its own trace."""
     stop = tr["stop_line_x_m"]
     if np.any(np.isfinite(stop)):
         ax.plot(tr["t_s"], stop, "--", color=color, lw=1, alpha=0.8)
-    leader = tr["x_m"] + EGO_HALF_LENGTH_M + tr["front_gap_m"] - LEADER_MARGIN_M
+    leader = tr["x_m"] + EGO_HALF_LENGTH_M + tr["front_gap_m"] - margin_m
     if np.any(np.isfinite(leader)):
         ax.plot(tr["t_s"], leader, ":", color=color, lw=1.2)
 
 
-def _legend(ax: Any, collided: set[str]) -> list[Any]:
+def _legend(ax: Any, collided: set[str], scene: Scene, agents: tuple[str, ...]) -> list[Any]:
     from matplotlib.lines import Line2D  # noqa: PLC0415 - matplotlib loads only when figures are drawn
 
+    margins = sorted({scene.leader_margins_m.get(a, 0.0) for a in agents})
+    gap = f"{margins[0]:g} m" if len(margins) == 1 else "its gap (" + ", ".join(f"{m:g}" for m in margins) + " m)"
+    leader = "leader rear" if margins == [0.0] else f"leader rear - {gap}"
     handles, _ = ax.get_legend_handles_labels()
     handles += [Line2D([], [], ls="--", color="grey", label="red stop line (per agent)"),
-                Line2D([], [], ls=":", color="grey", label=f"leader rear - {LEADER_MARGIN_M:g} m (per agent)")]
+                Line2D([], [], ls=":", color="grey", label=f"{leader} (per agent)")]
     if collided:
         handles.append(Line2D([], [], ls="", marker="X", color="red", mec="k", label="collision"))
     return handles

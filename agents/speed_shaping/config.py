@@ -166,4 +166,12 @@ class PDConfig:
     reference: ReferenceConfig = ReferenceConfig()
     actuator_tau_s: float = spec(0.5, lo=0.0, hi=5.0, doc="actuator time constant to compensate; 0 disables")
     lane_keeping: bool = spec(True, doc="steer to the current lane centre when the action has steering")
+    a_s_min_mps2: float = spec(
+        MPCConfig.a_s_min_mps2, lo=-10.0, hi=0.0,
+        doc="comfortable deceleration of the reference's speed envelope (the MPC's comfort band (12))",
+    )
+    u_s_min_mps3: float = spec(
+        MPCConfig.u_s_min_mps3, lo=-100.0, hi=0.0,
+        doc="comfortable jerk of the reference's speed envelope (the MPC's comfort band (13))",
+    )
 

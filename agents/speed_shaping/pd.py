@@ -1,7 +1,9 @@
 """PD baseline of the speed-shaping paper, eq. (17).
 
-Same upper-level controller as the MPC (CC + ACC + combination, :func:`build_reference`);
-the target acceleration used is the current one, ``a_t[0]``. With the measured realised
+Same upper-level controller as the MPC (CC + ACC + combination, :func:`build_reference`, with
+the MPC's comfort envelope ``a_s_min_mps2`` / ``u_s_min_mps3``, whose defaults are
+:class:`~agents.speed_shaping.config.MPCConfig`'s); the target acceleration used is the
+current one, ``a_t[0]``. With the measured realised
 acceleration ``a`` and the decision period ``dt``:
 
     e[k] = a_t[k] - a[k],     u[k] = K_P e[k] + K_D (e[k] - e[k-1]) / dt        (17)
@@ -27,9 +29,6 @@ from agents.speed_shaping.reference import build_reference, time_grid
 from av_mpc_env.action_scale import ActionScale
 from av_mpc_env.config import from_dict
 from av_mpc_env.scene import SceneView
-
-#: Comfortable deceleration used only for the reference's speed limit when above it [m/s^2].
-A_S_MIN = -0.981
 
 
 class PDAgent:
@@ -59,7 +58,7 @@ class PDAgent:
     def act(self, obs: Any) -> np.ndarray:
         assert self.scale is not None, "call reset() first"
         view = SceneView(obs)
-        ref = build_reference(view, self.t_grid, self.cfg.reference, A_S_MIN)
+        ref = build_reference(view, self.t_grid, self.cfg.reference, self.cfg.a_s_min_mps2, self.cfg.u_s_min_mps3)
         a = view.ego("accel_mps2")
         u = self.jerk(float(ref.a_t[0]), a)
         accel_cmd = lag_compensated_command(a, a + u * self.dt, self.dt, self.cfg.actuator_tau_s)

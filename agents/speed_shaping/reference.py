@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agents.speed_shaping.config import ReferenceConfig
+from agents.speed_shaping.config import MPCConfig, ReferenceConfig
 from av_mpc_env.scene import SceneView
 
 #: "No limit" in the QP data [m] or [m/s]: finite (solvers dislike inf in b), far beyond any
@@ -248,12 +248,17 @@ def combine(
 
 
 def build_reference(
-    view: SceneView, t: np.ndarray, cfg: ReferenceConfig, a_s_min: float = -0.981, u_s_min: float = -1.25
+    view: SceneView,
+    t: np.ndarray,
+    cfg: ReferenceConfig,
+    a_s_min: float = MPCConfig.a_s_min_mps2,
+    u_s_min: float = MPCConfig.u_s_min_mps3,
 ) -> Reference:
     """CC + ACC + combination for one ``scene`` observation on the grid ``t`` (N+1,) [s].
 
     :param a_s_min: comfortable deceleration [m/s^2] and ``u_s_min`` comfortable jerk
-        [m/s^3]: the envelope below which ``v_bar`` never asks the car to brake.
+        [m/s^3]: the envelope below which ``v_bar`` never asks the car to brake (default: the
+        MPC's comfort band, :class:`~agents.speed_shaping.config.MPCConfig`).
     """
     v0 = max(view.ego("speed_mps"), 0.0)
     half = 0.5 * view.ego("length_m")
