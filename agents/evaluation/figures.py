@@ -27,7 +27,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from agents.evaluation.results import ResultsDir
 from av_mpc_env.config import to_dict
@@ -54,10 +53,10 @@ class Scene:
 
     @classmethod
     def of(cls, res: ResultsDir, scenario: str, agents: tuple[str, ...] = ()) -> Scene:
-        cfg = _read_config(res, f"scenario-{scenario}")
+        cfg = res.saved_config(f"scenario-{scenario}")
         road = {**to_dict(RoadConfig()), **cfg.get("road", {})}
         bands = {**to_dict(MetricsConfig()), **cfg.get("metrics", {})}
-        margins = {a: _leader_margin_m(_read_config(res, f"agent-{a}")) for a in agents}
+        margins = {a: _leader_margin_m(res.saved_config(f"agent-{a}")) for a in agents}
         return cls(int(road["lanes"]), float(road["lane_width_m"]), bands, margins)
 
     def lane_of(self, y_m: np.ndarray) -> np.ndarray:
@@ -65,12 +64,6 @@ class Scene:
 
     def boundaries_m(self) -> np.ndarray:
         return (np.arange(self.lanes + 1) - 0.5) * self.lane_width_m
-
-
-def _read_config(res: ResultsDir, name: str) -> dict[str, Any]:
-    path = res.config_path(name)
-    data = yaml.safe_load(path.read_text(encoding="utf-8")) if path.exists() else None
-    return data if isinstance(data, dict) else {}
 
 
 def _leader_margin_m(agent_config: dict[str, Any]) -> float:

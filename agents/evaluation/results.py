@@ -96,6 +96,13 @@ class ResultsDir:
     def config_path(self, name: str) -> Path:
         return self.path / "config" / f"{safe_name(name)}.yaml"
 
+    def saved_config(self, name: str) -> dict[str, Any]:
+        """The resolved config ``name`` (``scenario-<s>``, ``agent-<label>``) saved with the run;
+        ``{}`` if it was not saved."""
+        path = self.config_path(name)
+        data = yaml.safe_load(path.read_text(encoding="utf-8")) if path.exists() else None
+        return data if isinstance(data, dict) else {}
+
     def _check_saved_config(self, name: str, cfg: dict[str, Any]) -> None:
         """Refuse a resume whose resolved scenario or agent config differs from the saved one."""
         target = self.config_path(name)
