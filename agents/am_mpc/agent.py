@@ -41,7 +41,7 @@ Actuator identification (``actuator.model: identified``): at the first :meth:`re
 builds a copy of the env — id from ``sysid.env_id`` or ``info["env_id"]``, overrides from
 ``sysid.env_config`` or ``info["env_config"]`` — and fits tau and the dead time to a step
 response (:mod:`agents.am_mpc.sysid`), again whenever the env id or overrides change. Without an
-env id it uses ``actuator.tau_s`` and reports ``actuator_identified = 0`` in :meth:`stats`;
+env id it uses ``actuator.tau_s`` and reports ``actuator_identified`` False in :meth:`stats`;
 :meth:`identify` can also be called explicitly.
 """
 
@@ -325,6 +325,7 @@ class AMAgent:
             actuator_dead_time_s=float(self.model.delay_steps * self.model.dt),
             actuator_identified=self.fit is not None,
         )
+
 
 def obstacle_ellipse_axes(
     ego_size_m: tuple[float, float], size_m: tuple[float, float], follower_speed_mps: float, oc: ObstacleConfig
