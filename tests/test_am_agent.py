@@ -221,3 +221,36 @@ def test_obstacles_are_predicted_at_constant_acceleration_until_stop_by_default(
     assert np.all(np.diff(obs.x[0]) >= 0.0)  # never reverses
     cv = make_agent("am-mpc-no-actuator", {"obstacles": {"prediction": "constant_velocity"}})
     np.testing.assert_allclose(cv.obstacles(view, cv.model.N, cv.model.dt).x[0, -1], 30.0 + 6.0 * 5.0)
+
+
+def _braking_leader_two_lanes(model: MotionModel, lanes: int = 2):
+    """Ego in lane 0 at 20 m/s, a leader 25 m ahead in lane 0 at 8 m/s, lane 1 free (or no
+    lane 1 with ``lanes = 1``): from the lane-following guess the alternation brakes to about
+    the leader's speed."""
+    from agents.am_mpc.instances import EGO_LENGTH_M, EGO_WIDTH_M, LANE_WIDTH_M, constant_velocity_obstacles
+    from agents.am_mpc.model import Instance
+
+    obs = constant_velocity_obstacles(model, [(25.0 + EGO_LENGTH_M, 0.0, 8.0)], 20.0)
+    y_min, y_max = -LANE_WIDTH_M / 2 + EGO_WIDTH_M / 2, (lanes - 0.5) * LANE_WIDTH_M - EGO_WIDTH_M / 2
+    return Instance(0.0, 0.0, 0.0, 0.0, 20.0, 0.0, 0.0, 20.0, y_min, y_max, obs)
+
+
+@pytest.mark.parametrize("method", ["am", "joint"])
+def test_lane_change_start_finds_the_cheaper_swerve(method):
+    model = MotionModel(load_am_config({"method": method, "actuator": {"model": "first_order"}}))
+    inst = _braking_leader_two_lanes(model)
+    with_start, without = RecedingHorizonMPC(model), RecedingHorizonMPC(
+        MotionModel(load_am_config({"method": method, "actuator": {"model": "first_order"},
+                                    "iteration": {"lane_change_start": False}})))
+    plan, source = with_start.plan(inst)
+    in_lane, _ = without.plan(inst)
+    assert source == "solved" and with_start.counts["lane_change_taken"] == 1
+    assert with_start.last_info.cost < without.last_info.cost
+    assert np.min(plan.v) > np.min(in_lane.v) + 5.0  # passes instead of braking to the leader's speed
+
+
+def test_lane_change_start_needs_room_in_the_corridor():
+    model = MotionModel(load_am_config({"actuator": {"model": "first_order"}}))
+    mpc = RecedingHorizonMPC(model)
+    plan, _ = mpc.plan(_braking_leader_two_lanes(model, lanes=1))
+    assert mpc.counts["lane_change_starts"] == 0 and np.max(np.abs(plan.y)) < 1.0

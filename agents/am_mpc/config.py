@@ -136,6 +136,19 @@ class IterationConfig:
     stop_when_collision_free: bool = spec(
         False, doc="also stop once the true-model plan is collision free (the paper's clause)"
     )
+    lane_change_start: bool = spec(
+        True,
+        doc="[ours] when the plan from the warm start accelerates or brakes harder than "
+        "lane_change_trigger_mps2 and the corridor has room one lane over, solve again from a guess "
+        "that changes lane and keep the plan with the lower J (the alternation is local: about an "
+        "in-lane iterate the collision rows have no lateral gradient, so it never finds the swerve)",
+    )
+    lane_change_trigger_mps2: float = spec(
+        1.0, lo=0.0, hi=15.0, doc="peak |planned acceleration| [m/s^2] above which the lane-change start is tried"
+    )
+    lane_change_offset_m: float = spec(
+        4.0, lo=0.5, hi=10.0, doc="lateral offset of the lane-change guess [m] (one lane width of the project's roads)"
+    )
     solver: str = spec("fast", choices=("fast", "cvxpy"), doc="fast = persistent QP (agents.qp), cvxpy = problem.solve")
     backend: str = spec(
         "clarabel", choices=CHAINS, doc="QP backend of the fast path, or a chain first+fallback (agents.qp)"

@@ -225,6 +225,21 @@ class MotionModel:
             rate += theta_dd[i] * dt
         return self.rollout(inst, v_c, theta_dd)
 
+    def lane_change_plan(self, inst: Instance, base: Plan, dy_m: float) -> Plan:
+        """A second initial guess [ours, ``iteration.lane_change_start``]: ``base``'s speed
+        commands with a yaw doublet (theta_dd = +c, -c, +c over k, 2k, k steps, k = N / 6 rounded
+        down, at most 8) whose c is scaled so that the centre ends ``dy_m`` to the side,
+        |c| clipped to the yaw-acceleration bound, then :meth:`repaired` onto the bounds."""
+        k = max(1, min(8, self.N // 6))
+        shape = np.zeros(self.N)
+        shape[:k], shape[k : 3 * k], shape[3 * k : 4 * k] = 1.0, -1.0, 1.0
+        v = self.velocity(inst.v0, base.v_c, inst.past_commands)
+        theta, _ = self.heading(0.0, 0.0, shape)
+        _, y = self.positions(0.0, 0.0, v, theta)  # lateral offset of the unit doublet (c = 1)
+        c = dy_m / y[-1] if abs(y[-1]) > 1e-9 else 0.0
+        c = float(np.clip(c, -self.limits.yaw_accel_max_radps2, self.limits.yaw_accel_max_radps2))
+        return self.repaired(inst, self.rollout(inst, base.v_c, c * shape))
+
     def shifted(self, plan: Plan, inst: Instance, steps: int = 1) -> Plan:
         """Warm start: the previous plan's controls shifted by ``steps`` (last one repeated),
         re-simulated from the new measured state."""

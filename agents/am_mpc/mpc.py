@@ -146,7 +146,8 @@ class RecedingHorizonMPC:
     def _zero_counts() -> dict[str, int]:
         """Counters named as in :class:`agents.base.AgentStats` (``iterations``: the sum)."""
         return {"solves": 0, "iterations": 0, "solver_failures": 0, "fallbacks_shifted_plan": 0,
-                "fallbacks_braking": 0, "solver_retries": 0, "early_stops_on_failure": 0}
+                "fallbacks_braking": 0, "solver_retries": 0, "early_stops_on_failure": 0,
+                "lane_change_starts": 0, "lane_change_taken": 0}
 
     def reset(self) -> None:
         """A new episode: no previous plan, counters at 0."""
@@ -174,6 +175,8 @@ class RecedingHorizonMPC:
             self.last_guess = guess  # kept so that benchmarks can record (instance, guess)
             plan, info = self.solver.solve(inst, guess)
             ok = info.ok and _finite(plan) and (accept is None or bool(accept(plan)))
+            if ok:
+                plan, info = self.lane_change_alternative(inst, guess, plan, info, accept)
         except Exception as exc:  # noqa: BLE001 - e.g. NaN in the data: a failure, not a crash
             info = SolveInfo(ok=False, status=f"error: {exc}")
             plan, ok = None, False
@@ -193,6 +196,49 @@ class RecedingHorizonMPC:
                 return shifted, "fallback_shifted"
         self.counts["fallbacks_braking"] += 1
         return braking_plan(self.model, inst), "fallback_braking"
+
+
+    def lane_change_alternative(
+        self, inst: Instance, guess: Plan, plan: Plan, info: SolveInfo, accept: Callable[[Plan], bool] | None
+    ) -> tuple[Plan, SolveInfo]:
+        """``iteration.lane_change_start`` [ours]: the plan solved from ``guess``, or the one
+        solved from a lane-change guess (:meth:`MotionModel.lane_change_plan`, each side one
+        ``lane_change_offset_m`` over that stays inside the corridor [y_min, y_max]) if that
+        has the lower J and passes ``accept``.
+
+        Tried only while the ego is within a quarter offset of its target lane and the first
+        plan's peak |planned acceleration| exceeds ``lane_change_trigger_mps2`` (braking behind a
+        braking leader, running away from a car closing from behind): the alternation is a
+        local method, and about an in-lane iterate the linearized collision rows have no lateral
+        gradient (dy = 0), so it brakes or accelerates where moving over a lane is cheaper in J
+        (and smoother: through a speed lag the realised jerk grows with the realised
+        acceleration). The QP counts of the extra solves are added to the returned info.
+        """
+        it, m = self.model.config.iteration, self.model
+        if not it.lane_change_start or abs(inst.y0 - inst.y_target) > it.lane_change_offset_m / 4.0:
+            return plan, info
+        if np.max(np.abs(np.diff(plan.v))) / m.dt <= it.lane_change_trigger_mps2:
+            return plan, info
+        best, best_info, extra = plan, info, []
+        for dy in (it.lane_change_offset_m, -it.lane_change_offset_m):
+            if not inst.y_min <= inst.y0 + dy <= inst.y_max:
+                continue
+            self.counts["lane_change_starts"] += 1
+            try:
+                alt, alt_info = self.solver.solve(inst, m.lane_change_plan(localize(inst), guess, dy))
+            except Exception:  # noqa: BLE001 - the first plan stands
+                continue
+            extra.append(alt_info)
+            if alt_info.ok and _finite(alt) and alt_info.cost < best_info.cost and (accept is None or bool(accept(alt))):
+                best, best_info = alt, alt_info
+        for other in [info, *extra]:
+            if other is not best_info:
+                best_info.qp_solves += other.qp_solves
+                best_info.qp_iterations += other.qp_iterations
+                best_info.solve_time_s += other.solve_time_s
+        if best is not plan:
+            self.counts["lane_change_taken"] += 1
+        return best, best_info
 
 
 def braking_plan(model: MotionModel, inst: Instance) -> Plan:

@@ -49,6 +49,9 @@ iteration:
   heading_trust_rad: 0.1
   velocity_trust_mps: 3.0  # joint only
   stop_when_collision_free: false  # true: also stop once collision free (paper's loop clause)
+  lane_change_start: true  # [ours] braking/accelerating harder than the trigger: also solve from a lane-change guess, keep the lower J
+  lane_change_trigger_mps2: 1.0
+  lane_change_offset_m: 4.0  # one lane width
   solver: fast             # fast (persistent QP, agents.qp) | cvxpy (problem.solve, checks)
   backend: clarabel        # clarabel | piqp | dense | dense+clarabel | piqp+clarabel
   max_solver_iterations: 50
