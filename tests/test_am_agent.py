@@ -227,8 +227,8 @@ def _braking_leader_two_lanes(model: MotionModel, lanes: int = 2):
     """Ego in lane 0 at 20 m/s, a leader 25 m ahead in lane 0 at 8 m/s, lane 1 free (or no
     lane 1 with ``lanes = 1``): from the lane-following guess the alternation brakes to about
     the leader's speed."""
-    from agents.am_mpc.instances import EGO_LENGTH_M, EGO_WIDTH_M, LANE_WIDTH_M, constant_velocity_obstacles
     from agents.am_mpc.model import Instance
+    from tests.am_instances import EGO_LENGTH_M, EGO_WIDTH_M, LANE_WIDTH_M, constant_velocity_obstacles
 
     obs = constant_velocity_obstacles(model, [(25.0 + EGO_LENGTH_M, 0.0, 8.0)], 20.0)
     y_min, y_max = -LANE_WIDTH_M / 2 + EGO_WIDTH_M / 2, (lanes - 0.5) * LANE_WIDTH_M - EGO_WIDTH_M / 2
