@@ -73,10 +73,8 @@ class JointLayer(_Layer):
             vc - self.v_c_hat <= self.v_trust,
             -(vc - self.v_c_hat) <= self.v_trust,
         ]
-        cost = self._shared_cost()
-        self._heading_cost(cost, th, thd, tdd)
-        self._speed_cost(cost, v, vc, self.v_desired, self.a0)
-        self._build(cost.expression(), cons, {"v_c": vc, "theta_dd": tdd}, [v, th, thd, x, y])
+        signals = {"theta": th, "theta_d": thd, "theta_dd": tdd, "v": v, "v_c": vc, "x": x, "y": y}
+        self._build(self._objective(signals), cons, {"v_c": vc, "theta_dd": tdd}, [v, th, thd, x, y])
 
     def solve(self, inst: Instance, last: Plan, theta_trust: float, v_trust: float) -> LayerResult:
         dt = self.dt

@@ -36,7 +36,7 @@ x[i] <= x_stop + s_stop[i]; without one x_stop is set far away (:data:`FAR_M`).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
 from typing import Any, Generic, TypeVar
 
@@ -44,7 +44,7 @@ import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
-from agents.am_mpc.model import Instance, MotionModel, Obstacles, Plan, reference_x_final
+from agents.am_mpc.model import SLACK_TERMS, Instance, MotionModel, Obstacles, Plan, cost_targets
 from agents.qp import CvxpyQP, ParametricQP, QPSolution, parse_chain
 
 #: Stand-in for "no stop line" (a row that never binds, finite so the QP data stay finite) [m].
@@ -102,9 +102,14 @@ def fit_slots(rows: tuple[np.ndarray, np.ndarray, np.ndarray], present: np.ndarr
     return tuple(out)
 
 
-def difference_matrix(n: int) -> np.ndarray:
-    """(n-1, n) first difference: (D z)[i] = z[i+1] - z[i]."""
-    return np.diff(np.eye(n), axis=0)
+#: The layer Parameter of each target of :func:`agents.am_mpc.model.cost_targets`.
+_TARGET_PARAMETERS = {
+    "y_target": "y_target",
+    "v_desired": "v_desired",
+    "a0": "a0",
+    "previous_command": "last_command",
+    "x_f": "x_f",
+}
 
 
 class QuadraticCost:
@@ -119,15 +124,6 @@ class QuadraticCost:
     def __init__(self) -> None:
         self._quad: dict[int, tuple[cp.Variable, np.ndarray]] = {}
         self._linear: list[cp.Expression] = []
-
-    def square(self, var: cp.Variable, weights: np.ndarray | float, index: slice | np.ndarray | int, target=None) -> None:
-        """Add sum_i w_i (var[i] - target)^2 over ``index`` (target: number, Parameter or None)."""
-        n = var.size
-        sel = np.zeros(n)
-        sel[index] = weights
-        self.form(var, np.diag(sel))
-        if target is not None:
-            self._linear.append(-2.0 * target * (sel @ var))
 
     def form(self, var: cp.Variable, Q: np.ndarray) -> None:
         """Add var' Q var (Q constant, symmetric PSD)."""
@@ -234,13 +230,7 @@ class _Layer:
     def _heading_chain(self, th: cp.Variable, thd: cp.Variable, tdd: cp.Variable) -> list:
         """The heading chain of :meth:`agents.am_mpc.model.MotionModel.heading` (exact, linear
         in theta_dd) from the measured theta0, theta_d0: the angular layer and the joint SCP."""
-        dt = self.dt
-        return [
-            th[0] == self.theta0,
-            thd[0] == self.theta_d0,
-            thd[1:] == thd[:-1] + dt * tdd,
-            th[1:] == th[:-1] + dt * thd[:-1] + (dt * dt / 2.0) * tdd,
-        ]
+        return self.model.heading_chain.rows([th, thd], tdd, [self.theta0, self.theta_d0])
 
     def _velocity_chain(self) -> list:
         """The speed block of the velocity layer and the joint SCP: Parameters v0, a0,
@@ -248,7 +238,7 @@ class _Layer:
         the dead time; Variables v_c (N,), v (N+1,); returns the actuator chain and the bounds
         0 <= v_c <= v_max, a_min <= a <= a_max (rows the commands can still reach, i >= d)."""
         N, dt, lim = self.N, self.dt, self.model.limits
-        d, alpha = self.model.delay_steps, self.model.alpha
+        d = self.model.delay_steps
         self.v0 = cp.Parameter(name="v0")
         self.a0 = cp.Parameter(name="a0")
         self.last_command = cp.Parameter(name="last_command")
@@ -262,8 +252,7 @@ class _Layer:
         u = cp.hstack([self.past, vc[: N - d]]) if d > 0 else vc
         acc = (v[1:] - v[:-1]) / dt
         return [
-            v[0] == self.v0,
-            v[1:] == alpha * v[:-1] + (1.0 - alpha) * u,
+            *self.model.actuator_chain.rows([v], u, [self.v0]),
             vc >= 0,
             vc <= lim.v_max_mps,
             acc[d:] >= lim.a_min_mps2,
@@ -274,56 +263,31 @@ class _Layer:
         """Values of the :meth:`_velocity_chain` Parameters for ``inst`` about ``last``."""
         th = last.theta[:-1]
         self.set(self.v0, inst.v0)
-        self.set(self.a0, inst.a0)
-        self.set(self.last_command, inst.previous_command)
-        self.set(self.v_desired, inst.v_desired)
         self.set(self.cth, np.cos(th) * self.dt)
         self.set(self.sth, np.sin(th) * self.dt)
         if self.past is not None:
             d = self.model.delay_steps
             self.set(self.past, self.model.applied_commands(last.v_c, inst.past_commands)[:d])
 
-    def _shared_cost(self) -> QuadraticCost:
-        """Terms of J that depend on the positions: lateral tracking, goal (8), slacks."""
-        w, N = self.w, self.N
+    def _objective(self, variables: Mapping[str, cp.Variable]) -> cp.Expression:
+        """This QP's part of J: every term of :attr:`MotionModel.terms` on a signal among
+        ``variables`` (by name), with the target Parameters of the same names (the constants
+        dropped), and the slack penalties (:data:`agents.am_mpc.model.SLACK_TERMS`)."""
         cost = QuadraticCost()
-        y_w = np.full(N + 1, w.lateral_y)
-        y_w[0] = 0.0
-        y_w[N] += w.goal_y
-        cost.square(self.y, y_w, slice(None), self.y_target)  # sum (y - y_t)^2 + (y_N - y_f)^2
-        cost.square(self.x, w.goal_x, N, self.x_f)  # (x_N - x_f)^2
+        for term in self.model.terms:
+            var = variables.get(term.signal)
+            if var is None:  # a signal the other layer optimizes: a constant here
+                continue
+            cost.form(var, term.hessian())
+            if term.target is not None:
+                cost.linear(getattr(self, _TARGET_PARAMETERS[term.target]) * (term.gradient() @ var))
         # one slack per family stands for N equal per-step slacks: weight N (as the
         # speed-shaping constant slack)
-        k = 1.0 if self.s.size == N else float(N)
-        cost.linear(k * (w.slack * cp.sum(self.s) + w.road_slack * (cp.sum(self.s_road) + cp.sum(self.s_stop))))
-        return cost
-
-    def _heading_cost(self, cost: QuadraticCost, th: cp.Variable, thd: cp.Variable, tdd: cp.Variable) -> None:
-        """J_theta's own terms: heading, yaw rate, angular acceleration, theta_N of (8)."""
-        w, N = self.w, self.N
-        th_w = np.full(N + 1, w.heading)
-        th_w[0] = 0.0
-        th_w[N] += w.goal_heading
-        cost.square(th, th_w, slice(None))
-        cost.square(thd, w.yaw_rate, slice(1, None))
-        cost.square(tdd, w.yaw_accel, slice(None))
-
-    def _speed_cost(self, cost: QuadraticCost, v: cp.Variable, vc: cp.Variable, v_desired, a0) -> None:
-        """J_v's own terms: speed tracking, acceleration, jerk (first one against the measured
-        acceleration a0), command rate, command step (against the last issued command)."""
-        w, N, dt = self.w, self.N, self.dt
-        cost.square(v, w.speed, slice(1, None), v_desired)
-        D1 = difference_matrix(N + 1) / dt  # accelerations (N, N+1)
-        D2 = difference_matrix(N) @ D1 / dt  # jerks 1..N-1
-        cost.form(v, w.accel * D1.T @ D1 + w.jerk * (D2.T @ D2 + np.outer(D1[0], D1[0]) / dt**2))
-        cost.linear(-2.0 * w.jerk / dt**2 * a0 * (D1[0] @ v))  # -2 a0 acc_0 / dt^2
-        Dc = difference_matrix(N) / dt
-        cost.form(vc, w.command_rate * Dc.T @ Dc)
-        # command step: ((v_c[0] - last command) / dt)^2, the constant dropped
-        e0 = np.zeros(N)
-        e0[0] = 1.0
-        cost.form(vc, w.command_step / dt**2 * np.outer(e0, e0))
-        cost.linear(-2.0 * w.command_step / dt**2 * self.last_command * vc[0])
+        k = 1.0 if self.s.size == self.N else float(self.N)
+        for slack in SLACK_TERMS:
+            weight = k * getattr(self.w, slack.weight)
+            cost.linear(weight * sum(cp.sum(getattr(self, name)) for name in slack.slacks))
+        return cost.expression()
 
     def _set_shared(self, inst: Instance, x_hat: np.ndarray, y_hat: np.ndarray) -> None:
         # present obstacles first; absent slots (and M = 0: one dummy slot) always hold
@@ -332,10 +296,12 @@ class _Layer:
         self.set(self.gx, gx)
         self.set(self.gy, gy)
         self.set(self.rhs, rhs)
-        self.set(self.y_target, inst.y_target)
+        for target, value in cost_targets(self.model, inst).items():  # the tracking terms' targets
+            param = getattr(self, _TARGET_PARAMETERS[target], None)
+            if param is not None:  # the velocity layer's targets are not the angular layer's
+                self.set(param, value)
         self.set(self.y_min, inst.y_min)
         self.set(self.y_max, inst.y_max)
-        self.set(self.x_f, reference_x_final(self.model, inst))
         self.set(self.x0, inst.x0)
         self.set(self.y0, inst.y0)
         self.set(self.x_stop, float(min(inst.x_stop - inst.x0, FAR_M)))
@@ -463,9 +429,8 @@ class AngularLayer(_Layer):
             th[1:] - self.theta_hat <= self.trust,
             -(th[1:] - self.theta_hat) <= self.trust,
         ]
-        cost = self._shared_cost()
-        self._heading_cost(cost, th, thd, tdd)
-        self._build(cost.expression(), cons, {"theta_dd": tdd, "theta": th, "x": x, "y": y}, [th, thd, x, y])
+        objective = self._objective({"theta": th, "theta_d": thd, "theta_dd": tdd, "x": x, "y": y})
+        self._build(objective, cons, {"theta_dd": tdd, "theta": th, "x": x, "y": y}, [th, thd, x, y])
 
     def solve(self, inst: Instance, last: Plan, trust_rad: float) -> LayerResult:
         """One angular step about the last iterate ``last`` (its v is held fixed)."""
@@ -517,9 +482,8 @@ class VelocityLayer(_Layer):
             x[1:] == x[:-1] + cp.multiply(self.cth, v[:-1]),
             y[1:] == y[:-1] + cp.multiply(self.sth, v[:-1]),
         ]
-        cost = self._shared_cost()
-        self._speed_cost(cost, v, vc, self.v_desired, self.a0)
-        self._build(cost.expression(), cons, {"v_c": vc, "v": v, "x": x, "y": y}, [v, x, y])
+        objective = self._objective({"v": v, "v_c": vc, "x": x, "y": y})
+        self._build(objective, cons, {"v_c": vc, "v": v, "x": x, "y": y}, [v, x, y])
 
     def solve(self, inst: Instance, last: Plan) -> LayerResult:
         """One CCP step: collision rows linearized at the last iterate's positions."""

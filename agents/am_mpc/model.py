@@ -29,14 +29,24 @@ Collision ellipse of obstacle j at step i, in the road frame::
 
 Both AM layers and the joint baseline minimize the same objective :func:`total_cost`; the
 final costs they reach are therefore directly comparable.
+
+One definition of each: the heading chain and the actuator are :class:`LinearChain` s (the numpy
+rollout uses their prediction matrices, the CVXPY layers their rows, :meth:`LinearChain.rows`);
+the quadratic part of J is a list of :class:`QuadraticTerm` s (:func:`quadratic_terms`, built
+once per model) that :func:`cost_terms` evaluates in numpy and the layers turn into their QP
+objective (:meth:`QuadraticTerm.hessian`, :meth:`QuadraticTerm.gradient`); the slack penalties
+are :data:`SLACK_TERMS` (numpy: the true violation; the layers: their slack variables).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 
+import cvxpy as cp
 import numpy as np
+from numpy.typing import ArrayLike
 
 from agents.am_mpc.config import AMConfig
 
@@ -119,6 +129,56 @@ class Plan:
     v: np.ndarray
 
 
+class LinearChain:
+    """A linear chain ``s[i+1] = A s[i] + B u[i]``, i = 0..N-1 (n states, one input): the one
+    definition of the heading chain and of the actuator, used by the numpy rollout
+    (:meth:`rollout`, through the prediction matrices) and by the CVXPY layers (:meth:`rows`).
+
+    :param A: (n, n); :param B: (n,); :param N: horizon [steps].
+    """
+
+    def __init__(self, A: ArrayLike, B: ArrayLike, N: int) -> None:
+        self.A = np.atleast_2d(np.asarray(A, dtype=float))
+        self.B = np.asarray(B, dtype=float).ravel()
+        self.N = N
+        n = len(self.B)
+        # prediction matrices: state k at step i = free[k, i] @ s0 + forced[k, i] @ u
+        free = np.zeros((N + 1, n, n))
+        forced = np.zeros((N + 1, n, N))
+        free[0] = np.eye(n)
+        for i in range(N):
+            free[i + 1] = self.A @ free[i]
+            forced[i + 1] = self.A @ forced[i]
+            forced[i + 1, :, i] += self.B
+        self.free = free.transpose(1, 0, 2).copy()  # (n, N+1, n)
+        self.forced = forced.transpose(1, 0, 2).copy()  # (n, N+1, N)
+
+    def rollout(self, s0: Sequence[float], u: np.ndarray) -> np.ndarray:
+        """The states (n, N+1) from the initial state ``s0`` (n,) and the inputs ``u`` (N,)."""
+        return self.free @ np.asarray(s0, dtype=float) + self.forced @ np.asarray(u, dtype=float)
+
+    def rows(self, states: Sequence[cp.Variable], u: cp.Expression, s0: Sequence[cp.Expression]) -> list:
+        """CVXPY rows: ``states[k][0] == s0[k]`` and the chain; each state a Variable (N+1,)."""
+        cons = [x[0] == x0 for x, x0 in zip(states, s0)]
+        for k, x in enumerate(states):
+            rhs = self.B[k] * u
+            for j, other in enumerate(states):
+                if self.A[k, j] != 0.0:
+                    rhs = rhs + self.A[k, j] * other[:-1]
+            cons.append(x[1:] == rhs)
+        return cons
+
+
+def heading_chain(dt: float, N: int) -> LinearChain:
+    """(theta, theta_d) driven by theta_dd: the heading chain of the module docstring."""
+    return LinearChain([[1.0, dt], [0.0, 1.0]], [dt * dt / 2.0, dt], N)
+
+
+def actuator_chain(alpha: float, N: int) -> LinearChain:
+    """v driven by the acting command u: ``v[i+1] = alpha v[i] + (1 - alpha) u[i]``."""
+    return LinearChain([[alpha]], [1.0 - alpha], N)
+
+
 class MotionModel:
     """The vehicle model of one agent: step, horizon, actuator and bounds (from config)."""
 
@@ -134,6 +194,10 @@ class MotionModel:
         self.alpha = 0.0 if self.actuator == "none" else math.exp(-self.dt / tau)
         self.delay_steps = 0 if self.actuator == "none" else int(round(dead / self.dt))
         self.limits = config.limits
+        self.heading_chain = heading_chain(self.dt, self.N)
+        self.actuator_chain = actuator_chain(self.alpha, self.N)
+        #: the quadratic terms of J (:func:`quadratic_terms`), built once
+        self.terms = quadratic_terms(config)
 
     def with_actuator(self, tau_s: float, dead_time_s: float = 0.0) -> MotionModel:
         """A copy using an identified first-order actuator."""
@@ -152,18 +216,11 @@ class MotionModel:
     def velocity(self, v0: float, v_c: np.ndarray, past: np.ndarray | None = None) -> np.ndarray:
         """Actual speed v (N+1,) from the commands through the actuator model."""
         u = self.applied_commands(v_c, np.zeros(0) if past is None else past)
-        v = np.empty(self.N + 1)
-        v[0] = v0
-        for i in range(self.N):
-            v[i + 1] = self.alpha * v[i] + (1.0 - self.alpha) * u[i]
-        return v
+        return self.actuator_chain.rollout([v0], u)[0]
 
     def heading(self, theta0: float, theta_d0: float, theta_dd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(theta, theta_d), each (N+1,), from the heading chain."""
-        dt = self.dt
-        theta_d = np.concatenate([[theta_d0], theta_d0 + np.cumsum(theta_dd) * dt])
-        steps = theta_d[:-1] * dt + theta_dd * dt * dt / 2.0
-        theta = np.concatenate([[theta0], theta0 + np.cumsum(steps)])
+        theta, theta_d = self.heading_chain.rollout([theta0, theta_d0], theta_dd)
         return theta, theta_d
 
     def positions(self, x0: float, y0: float, v: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -291,31 +348,134 @@ def stop_violation(plan: Plan, inst: Instance) -> np.ndarray:
     return np.maximum(0.0, plan.x[1:] - inst.x_stop)
 
 
-def cost_terms(model: MotionModel, inst: Instance, plan: Plan) -> dict[str, float]:
-    """Every term of the common objective J on the true model (see :class:`CostConfig`)."""
-    w = model.config.cost
-    dt = model.dt
-    acc = np.diff(plan.v) / dt
-    jerk = np.diff(np.concatenate([[inst.a0], acc])) / dt
-    x_f = reference_x_final(model, inst)
+def difference_matrix(n: int) -> np.ndarray:
+    """(n-1, n) first difference: (D z)[i] = z[i+1] - z[i]."""
+    return np.diff(np.eye(n), axis=0)
+
+
+@dataclass(frozen=True, eq=False)
+class QuadraticTerm:
+    """One quadratic term of J: ``sum_k weights[k] (L @ z - coef * t)[k]^2``.
+
+    :param name: the key of :func:`cost_terms` it adds to (several terms may share one).
+    :param signal: the trajectory ``z``: a :class:`Plan` field and the layers' Variable of the
+        same name (``x, y, theta, theta_d, theta_dd, v, v_c``).
+    :param L: (rows, len(z)) constant; :param weights: (rows,) (config weight included).
+    :param target: None, or the scalar ``t`` of :func:`cost_targets` it tracks; :param coef:
+        (rows,) the target's coefficient per row.
+    """
+
+    name: str
+    signal: str
+    L: np.ndarray
+    weights: np.ndarray
+    target: str | None = None
+    coef: np.ndarray | None = None
+
+    def residual(self, z: np.ndarray, targets: Mapping[str, float]) -> np.ndarray:
+        r = self.L @ z
+        if self.target is not None:
+            assert self.coef is not None, "a tracking term has its target coefficients"
+            r = r - self.coef * targets[self.target]
+        return r
+
+    def value(self, z: np.ndarray, targets: Mapping[str, float]) -> float:
+        """The term at trajectory ``z`` (numpy)."""
+        r = self.residual(z, targets)
+        return float(np.sum(self.weights * r * r))
+
+    def hessian(self) -> np.ndarray:
+        """``Q`` of the QP objective ``z'Qz + t g'z + const``: ``L' diag(weights) L``."""
+        return self.L.T @ (self.weights[:, None] * self.L)
+
+    def gradient(self) -> np.ndarray:
+        """``g`` (len(z),) of the QP objective (multiplies the target t): ``-2 L' (w coef)``."""
+        if self.target is None:
+            return np.zeros(self.L.shape[1])
+        assert self.coef is not None, "a tracking term has its target coefficients"
+        return -2.0 * self.L.T @ (self.weights * self.coef)
+
+
+def quadratic_terms(config: AMConfig) -> tuple[QuadraticTerm, ...]:
+    """The quadratic terms of J (weights :class:`CostConfig`) on a horizon of N steps of dt.
+
+    States are indexed 0..N (index 0 is measured and costs nothing), controls 0..N-1.
+    Terms with weight 0 are left out (they change no optimum and cost QP work).
+    """
+    w, N, dt = config.cost, config.horizon, config.dt_s
+    steps = np.eye(N + 1)[1:]  # rows i = 1..N of a state
+    last = np.eye(N + 1)[N:]  # row N (the goal cost (8))
+    ones = np.ones(N)
+    acc = difference_matrix(N + 1) / dt  # (N, N+1): a[i] = (v[i+1] - v[i]) / dt
+    # jerk[i] = (a[i] - a[i-1]) / dt with a[-1] = a0 (the measured acceleration)
+    jerk = np.vstack([acc[:1] / dt, difference_matrix(N) @ acc / dt])
+    first = np.zeros(N)
+    first[0] = 1.0
+    terms = [
+        QuadraticTerm("lateral_y", "y", steps, w.lateral_y * ones, "y_target", ones),
+        QuadraticTerm("heading", "theta", steps, w.heading * ones),
+        QuadraticTerm("yaw_rate", "theta_d", steps, w.yaw_rate * ones),
+        QuadraticTerm("yaw_accel", "theta_dd", np.eye(N), w.yaw_accel * ones),
+        QuadraticTerm("speed", "v", steps, w.speed * ones, "v_desired", ones),
+        QuadraticTerm("accel", "v", acc, w.accel * ones),
+        QuadraticTerm("jerk", "v", jerk, w.jerk * ones, "a0", first / dt),
+        QuadraticTerm("command_rate", "v_c", difference_matrix(N) / dt, w.command_rate * np.ones(N - 1)),
+        QuadraticTerm("command_step", "v_c", first[None, :] / dt, np.array([w.command_step]), "previous_command",
+                      np.array([1.0 / dt])),
+        QuadraticTerm("goal", "x", last, np.array([w.goal_x]), "x_f", np.ones(1)),
+        QuadraticTerm("goal", "y", last, np.array([w.goal_y]), "y_target", np.ones(1)),
+        QuadraticTerm("goal", "theta", last, np.array([w.goal_heading])),
+    ]
+    return tuple(t for t in terms if np.any(t.weights != 0.0))
+
+
+def cost_targets(model: MotionModel, inst: Instance) -> dict[str, float]:
+    """The scalars the tracking terms of J follow (the layers' Parameters of the same names)."""
     return {
-        "lateral_y": w.lateral_y * float(np.sum((plan.y[1:] - inst.y_target) ** 2)),
-        "heading": w.heading * float(np.sum(plan.theta[1:] ** 2)),
-        "yaw_rate": w.yaw_rate * float(np.sum(plan.theta_d[1:] ** 2)),
-        "yaw_accel": w.yaw_accel * float(np.sum(plan.theta_dd**2)),
-        "speed": w.speed * float(np.sum((plan.v[1:] - inst.v_desired) ** 2)),
-        "accel": w.accel * float(np.sum(acc**2)),
-        "jerk": w.jerk * float(np.sum(jerk**2)),
-        "command_rate": w.command_rate * float(np.sum((np.diff(plan.v_c) / dt) ** 2)),
-        "command_step": w.command_step * float(((plan.v_c[0] - inst.previous_command) / dt) ** 2),
-        "goal": (
-            w.goal_x * (plan.x[-1] - x_f) ** 2
-            + w.goal_y * (plan.y[-1] - inst.y_target) ** 2
-            + w.goal_heading * plan.theta[-1] ** 2
-        ),
-        "slack": w.slack * float(np.sum(collision_violation(plan, inst))),
-        "road_slack": w.road_slack * float(np.sum(road_violation(plan, inst) + stop_violation(plan, inst))),
+        "y_target": inst.y_target,
+        "v_desired": inst.v_desired,
+        "a0": inst.a0,
+        "previous_command": inst.previous_command,
+        "x_f": reference_x_final(model, inst),
     }
+
+
+def _road_and_stop_violation(plan: Plan, inst: Instance) -> np.ndarray:
+    return road_violation(plan, inst) + stop_violation(plan, inst)
+
+
+@dataclass(frozen=True)
+class SlackTerm:
+    """An L1 penalty of J: ``weight * sum_i violation[i]``.
+
+    numpy (:func:`cost_terms`): ``violation`` = the true violation of the plan (N,); the layers:
+    the sum of their slack variables named by ``slacks`` (``s``, ``s_road``, ``s_stop``).
+    """
+
+    name: str
+    weight: str  # the CostConfig field
+    violation: Callable[[Plan, Instance], np.ndarray]
+    slacks: tuple[str, ...]
+
+
+#: The slack penalties of J: collisions, and road edges with the stop line.
+SLACK_TERMS = (
+    SlackTerm("slack", "slack", collision_violation, ("s",)),
+    SlackTerm("road_slack", "road_slack", _road_and_stop_violation, ("s_road", "s_stop")),
+)
+
+
+def cost_terms(model: MotionModel, inst: Instance, plan: Plan) -> dict[str, float]:
+    """Every term of the common objective J on the true model (see :class:`CostConfig`): the
+    :attr:`MotionModel.terms` and :data:`SLACK_TERMS`, summed by name."""
+    targets = cost_targets(model, inst)
+    out = dict.fromkeys([t.name for t in model.terms] + [t.name for t in SLACK_TERMS], 0.0)
+    for term in model.terms:
+        out[term.name] += term.value(getattr(plan, term.signal), targets)
+    w = model.config.cost
+    for slack in SLACK_TERMS:
+        out[slack.name] += getattr(w, slack.weight) * float(np.sum(slack.violation(plan, inst)))
+    return out
 
 
 def total_cost(model: MotionModel, inst: Instance, plan: Plan) -> float:
