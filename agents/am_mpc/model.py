@@ -262,25 +262,27 @@ class MotionModel:
         via theta_dd in its bounds. Feasible guesses are returned unchanged.
         """
         lim, dt, d = self.limits, self.dt, self.delay_steps
-        u = self.applied_commands(plan.v_c, inst.past_commands).copy()
-        v = np.empty(self.N + 1)
-        v[0] = inst.v0
-        gain = 1.0 - self.alpha
+        # the recursions on Python floats: numpy scalar arithmetic costs ~5x more per step
+        # (profiled), the floating-point operations are the same
+        u = self.applied_commands(plan.v_c, inst.past_commands).tolist()
+        v = [float(inst.v0)]
+        alpha, gain = self.alpha, 1.0 - self.alpha
         for i in range(self.N):
             if i >= d:
                 lo = v[i] + lim.a_min_mps2 * dt / gain
                 hi = v[i] + lim.a_max_mps2 * dt / gain
                 u[i] = min(max(u[i], lo, 0.0), hi, lim.v_max_mps)
-            v[i + 1] = self.alpha * v[i] + gain * u[i]
-        v_c = np.concatenate([u[d:], plan.v_c[self.N - d :]]) if d > 0 else u
-        theta_dd = np.array(plan.theta_dd, dtype=float)
-        rate = inst.theta_d0
+            v.append(alpha * v[i] + gain * u[i])
+        u_arr = np.array(u)
+        v_c = np.concatenate([u_arr[d:], plan.v_c[self.N - d :]]) if d > 0 else u_arr
+        theta_dd = np.array(plan.theta_dd, dtype=float).tolist()
+        rate = float(inst.theta_d0)
         for i in range(self.N):
             cap = min(lim.yaw_rate_max_radps, lim.curvature_max_1pm * max(v[i + 1], 0.0))
             nxt = min(max(rate + theta_dd[i] * dt, -cap), cap)
             theta_dd[i] = min(max((nxt - rate) / dt, -lim.yaw_accel_max_radps2), lim.yaw_accel_max_radps2)
             rate += theta_dd[i] * dt
-        return self.rollout(inst, v_c, theta_dd)
+        return self.rollout(inst, v_c, np.array(theta_dd))
 
     def lane_change_plan(self, inst: Instance, base: Plan, dy_m: float) -> Plan:
         """A second initial guess [ours, ``iteration.lane_change_start``]: ``base``'s speed

@@ -24,7 +24,12 @@ from agents.qp.data import AffineQPData, QPData
 
 class _Block:
     """A fixed-pattern submatrix ``A[rows][:, cols]`` of the QP's ``A``, refilled per solve
-    from the nonzero vector ``A_data`` (no scipy slicing per solve)."""
+    from the nonzero vector ``A_data`` (no scipy slicing per solve).
+
+    :meth:`at` refills one held matrix in place and :meth:`dense` one held array: building a
+    scipy matrix costs ~15 us of checks, 4 per solve (profiled); the results are valid until
+    the next call (the condensing uses them within one solve).
+    """
 
     def __init__(self, qp: AffineQPData, rows: np.ndarray, cols: np.ndarray) -> None:
         pos = qp.A_pattern.copy()
@@ -33,11 +38,17 @@ class _Block:
         sub.sort_indices()
         self._take = sub.data.astype(np.int64) - 1
         self.M = sub
+        coo = sub.tocoo()
+        self._flat = np.ravel_multi_index((coo.row, coo.col), sub.shape)  # same order as sub.data
+        self._dense = np.zeros(sub.shape)
 
     def at(self, A_data: np.ndarray) -> sp.csc_matrix:
-        M = self.M.copy()
-        M.data = A_data[self._take]
-        return M
+        self.M.data[:] = A_data[self._take]
+        return self.M
+
+    def dense(self, A_data: np.ndarray) -> np.ndarray:
+        self._dense.flat[self._flat] = A_data[self._take]
+        return self._dense
 
 
 class ParametricCondensed:
@@ -74,10 +85,10 @@ class ParametricCondensed:
         ne = self.qp.n_eq
         A = data.A_data
         lu = scipy.sparse.linalg.splu(self.E_s.at(A))
-        M_s = -lu.solve(self.E_r.at(A).toarray())
+        M_s = -lu.solve(self.E_r.dense(A))
         m_s = lu.solve(data.b[:ne])
         G_s = self.G_s.at(A)
-        GM = np.asarray(G_s @ M_s) + self.G_r.at(A).toarray()
+        GM = np.asarray(G_s @ M_s) + self.G_r.dense(A)
         g = data.b[ne:] - G_s @ m_s
         return m_s, M_s, GM, g
 
