@@ -167,6 +167,7 @@ class AffineQPData:
         P_c, A_c = self.matrices(self.at(np.zeros(self.n_params)))
         self._P_const = P_c if self.P_constant else None
         self._A_const = A_c if self.A_constant else None
+        self._A_buffer = self.A_pattern.copy()  # A at the latest checked data (:meth:`violation`)
 
     # -- per solve ------------------------------------------------------------------------
     def pack(self, values: Mapping | None = None) -> np.ndarray:
@@ -233,9 +234,9 @@ class AffineQPData:
         """Largest constraint violation of ``z``: max(|A_eq z - b_eq|, (A_in z - b_in)+)."""
         if self._A_const is not None:
             A = self._A_const
-        else:
-            A = self.A_pattern.copy()
-            A.data = np.array(data.A_data, float)
+        else:  # refilled in place: building a scipy matrix per check cost ~1/4 of a dense solve
+            A = self._A_buffer
+            A.data[:] = data.A_data
         r = A @ z - data.b
         ne = self.n_eq
         eq = float(np.max(np.abs(r[:ne]))) if ne else 0.0

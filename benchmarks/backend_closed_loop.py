@@ -1,0 +1,126 @@
+"""Closed-loop check of a fast QP backend against Clarabel (issue 13): the same agent, scenarios
+and seeds, once with Clarabel (the reference) and once with the candidate chain, paired by seed.
+
+Passes when, per scenario, the collision flags are equal on every seed and the mean of every key
+metric is within ``--tol`` (default 2 %) of the Clarabel mean (relative to max(|mean|, floor):
+a metric near 0, e.g. the stop-line overrun, is compared in absolute terms). It also prints the
+largest per-episode difference: one closed loop amplifies round-off (a different summation order
+of the same QP data changes single-episode metrics by up to ~1 %), so single episodes are not
+expected to match exactly.
+
+    python benchmarks/backend_closed_loop.py                      # speed-shaping, 50 seeds x 3
+    python benchmarks/backend_closed_loop.py --agent am-mpc --experiment am-actuator \\
+        --scenario lane-change leader-braking --episodes 10 --workers 2
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from agents.evaluation.api import run_experiment
+from agents.evaluation.experiment import AgentSpec, load_experiment, with_overrides
+
+#: Where each agent family names its QP backend (config key path).
+BACKEND_KEYS = {
+    "speed-shaping-mpc": ("mpc", "solver"),
+    "speed-shaping-mpc-constant-slack": ("mpc", "solver"),
+    "mpc-no-penalty": ("mpc", "solver"),
+    "am-mpc": ("iteration", "backend"),
+    "am-mpc-no-actuator": ("iteration", "backend"),
+    "joint-mpc": ("iteration", "backend"),
+}
+
+#: Compared metrics and the floor of their relative difference (their units).
+KEY_METRICS = {
+    "min_front_gap_m": 1.0,
+    "min_ttc_s": 1.0,
+    "rms_accel": 0.1,
+    "max_abs_accel": 0.1,
+    "rms_jerk": 0.1,
+    "max_abs_jerk": 0.1,
+    "speed_overshoot_pct": 1.0,
+    "stop_line_overrun_m": 0.1,
+    "mean_speed_mps": 1.0,
+    "distance_m": 1.0,
+    "return": 1.0,
+    "solver_failures": 1.0,
+}
+
+
+def backend_config(agent: str, backend: str) -> dict:
+    if agent not in BACKEND_KEYS:
+        raise SystemExit(f"unknown agent {agent!r}; choose from {sorted(BACKEND_KEYS)}")
+    section, key = BACKEND_KEYS[agent]
+    return {section: {key: backend}}
+
+
+def compare(df, reference: str, candidate: str, tol: float) -> tuple[bool, list[str]]:
+    """Per scenario: equal collisions, key-metric means within ``tol``; returns (ok, lines)."""
+    lines, ok = [], True
+    for scenario in sorted(set(df["scenario"])):
+        ref = df[(df["scenario"] == scenario) & (df["agent"] == reference)].set_index("seed").sort_index()
+        cand = df[(df["scenario"] == scenario) & (df["agent"] == candidate)].set_index("seed").sort_index()
+        same_collisions = bool((ref["collision"].values == cand["collision"].values).all())
+        ok &= same_collisions
+        lines.append(f"\n{scenario}: {len(ref)} seeds, collisions {int(ref['collision'].sum())} (Clarabel) vs "
+                     f"{int(cand['collision'].sum())} ({candidate}), equal on every seed: {same_collisions}")
+        lines.append(f"  {'metric':22s}{'Clarabel':>12s}{candidate:>14s}{'mean diff':>11s}{'max ep diff':>13s}")
+        for metric, floor in KEY_METRICS.items():
+            if metric not in ref:
+                continue
+            a, b = ref[metric].to_numpy(float), cand[metric].to_numpy(float)
+            finite = np.isfinite(a) & np.isfinite(b)
+            if not finite.any():
+                continue
+            a, b = a[finite], b[finite]
+            mean_diff = abs(b.mean() - a.mean()) / max(abs(a.mean()), floor)
+            ep_diff = float(np.max(np.abs(b - a) / np.maximum(np.abs(a), floor)))
+            within = mean_diff <= tol
+            ok &= within
+            lines.append(f"  {metric:22s}{a.mean():12.4g}{b.mean():14.4g}{100 * mean_diff:10.2f}%{100 * ep_diff:12.2f}%"
+                         f"{'' if within else '  <- over'}")
+    return ok, lines
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--agent", default="speed-shaping-mpc", help="agent whose backend is swapped")
+    parser.add_argument("--experiment", default="benchmark", help="experiment giving the env config")
+    parser.add_argument("--scenario", nargs="+", default=["cut-in", "stop-line", "leader-braking"])
+    parser.add_argument("--episodes", type=int, default=50, help="seeds per scenario")
+    parser.add_argument("--seed", type=int, default=0, help="first seed")
+    parser.add_argument("--candidate", default="dense+clarabel", help="backend chain checked against clarabel")
+    parser.add_argument("--tol", type=float, default=0.02, help="relative tolerance of the metric means")
+    parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--out", type=Path, default=None, help="write the episodes of both as CSV")
+    args = parser.parse_args()
+    exp = with_overrides(load_experiment(args.experiment), scenarios=args.scenario, episodes=args.episodes,
+                         seed=args.seed, randomized=True)
+    agents = tuple(AgentSpec(agent=args.agent, label=label, config=backend_config(args.agent, backend))
+                   for label, backend in (("clarabel", "clarabel"), (args.candidate, args.candidate)))
+    exp = replace(exp, agents=agents, reference="clarabel")
+    t0 = time.perf_counter()
+    df = run_experiment(exp, executor="process" if args.workers > 1 else "sequential", workers=args.workers)
+    wall = time.perf_counter() - t0
+    ok, lines = compare(df, "clarabel", args.candidate, args.tol)
+    print(f"{args.agent}: Clarabel vs {args.candidate}, {args.episodes} seeds per scenario from {args.seed} "
+          f"(randomized), {len(df)} episodes in {wall:.0f} s")
+    print("\n".join(lines))
+    steps = {lab: df[df["agent"] == lab]["step_time_ms_mean"].mean() for lab in ("clarabel", args.candidate)}
+    print(f"\nmean step time: Clarabel {steps['clarabel']:.2f} ms, {args.candidate} {steps[args.candidate]:.2f} ms "
+          f"(ratio {steps[args.candidate] / steps['clarabel']:.2f}, same run)")
+    print(f"\nPASS: collisions equal and key-metric means within {100 * args.tol:g} %" if ok else "\nFAIL")
+    if args.out is not None:
+        df.to_csv(args.out, index=False)
+        print(f"wrote {args.out}")
+    print(json.dumps({"ok": ok, "episodes": len(df), "wall_s": wall}))
+
+
+if __name__ == "__main__":
+    main()
