@@ -66,7 +66,7 @@ def compare(df, reference: str, candidate: str, tol: float) -> tuple[bool, list[
     for scenario in sorted(set(df["scenario"])):
         ref = df[(df["scenario"] == scenario) & (df["agent"] == reference)].set_index("seed").sort_index()
         cand = df[(df["scenario"] == scenario) & (df["agent"] == candidate)].set_index("seed").sort_index()
-        same_collisions = bool((ref["collision"].values == cand["collision"].values).all())
+        same_collisions = bool((ref["collision"].to_numpy() == cand["collision"].to_numpy()).all())
         ok &= same_collisions
         lines.append(f"\n{scenario}: {len(ref)} seeds, collisions {int(ref['collision'].sum())} (Clarabel) vs "
                      f"{int(cand['collision'].sum())} ({candidate}), equal on every seed: {same_collisions}")
@@ -81,7 +81,7 @@ def compare(df, reference: str, candidate: str, tol: float) -> tuple[bool, list[
             a, b = a[finite], b[finite]
             mean_diff = abs(b.mean() - a.mean()) / max(abs(a.mean()), floor)
             ep_diff = float(np.max(np.abs(b - a) / np.maximum(np.abs(a), floor)))
-            within = mean_diff <= tol
+            within = bool(mean_diff <= tol)
             ok &= within
             lines.append(f"  {metric:22s}{a.mean():12.4g}{b.mean():14.4g}{100 * mean_diff:10.2f}%{100 * ep_diff:12.2f}%"
                          f"{'' if within else '  <- over'}")
@@ -119,7 +119,7 @@ def main() -> None:
     if args.out is not None:
         df.to_csv(args.out, index=False)
         print(f"wrote {args.out}")
-    print(json.dumps({"ok": ok, "episodes": len(df), "wall_s": wall}))
+    print(json.dumps({"ok": bool(ok), "episodes": len(df), "wall_s": round(wall, 1)}))
 
 
 if __name__ == "__main__":
