@@ -59,8 +59,8 @@ class JointLayer(_Layer):
         th, thd, tdd = self.theta, self.theta_d, self.theta_dd
         cons = self._shared_constraints() + velocity_chain + [
             *self._heading_chain(th, thd, tdd),
-            x[1:] == x[:-1] + cp.multiply(self.cth, v[:-1]) - cp.multiply(self.vs, th[:-1]) + self.ox,
-            y[1:] == y[:-1] + cp.multiply(self.sth, v[:-1]) + cp.multiply(self.vc_, th[:-1]) + self.oy,
+            self._position_rows(x, self.x0, [(1.0, self.cth, v), (-1.0, self.vs, th)], offset=self.ox),
+            self._position_rows(y, self.y0, [(1.0, self.sth, v), (1.0, self.vc_, th)], offset=self.oy),
             thd[1:] <= lim.yaw_rate_max_radps,
             -(thd[1:]) <= lim.yaw_rate_max_radps,
             tdd <= lim.yaw_accel_max_radps2,

@@ -36,7 +36,7 @@ x[i] <= x_stop + s_stop[i]; without one x_stop is set far away (:data:`FAR_M`).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import Any, Generic, TypeVar
 
@@ -44,8 +44,10 @@ import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
-from agents.am_mpc.model import SLACK_TERMS, Instance, MotionModel, Obstacles, Plan, cost_targets
+from agents.am_mpc.model import SLACK_TERMS, Instance, LinearChain, MotionModel, Obstacles, Plan, cost_targets
 from agents.qp import CvxpyQP, ParametricQP, QPSolution, parse_chain
+from agents.qp.data import AffineQPData
+from agents.qp.parametric import StateMap
 
 #: Stand-in for "no stop line" (a row that never binds, finite so the QP data stay finite) [m].
 FAR_M = 1.0e4
@@ -100,6 +102,29 @@ def fit_slots(rows: tuple[np.ndarray, np.ndarray, np.ndarray], present: np.ndarr
     for rows_i, fill in zip(rows, (0.0, 0.0, -1.0)):
         out.append(np.vstack([rows_i[keep], np.full((pad, rows_i.shape[1]), fill)]))
     return tuple(out)
+
+
+@dataclass(frozen=True)
+class _ChainUse:
+    """A :class:`LinearChain` in a layer: its state Variables, initial-state Parameters and
+    input Variable (after ``delay`` issued commands, the Parameter ``past``)."""
+
+    chain: LinearChain
+    states: tuple[cp.Variable, ...]
+    initial: tuple[cp.Parameter, ...]
+    input: cp.Variable
+    past: cp.Parameter | None = None
+    delay: int = 0
+
+
+@dataclass(frozen=True)
+class _Integrator:
+    """Position rows ``pos[i+1] = pos[i] + offset[i] + sum_k sign_k c_k[i] state_k[i]``."""
+
+    pos: cp.Variable
+    pos0: cp.Parameter
+    couplings: tuple[tuple[float, cp.Parameter, cp.Variable], ...]
+    offset: cp.Parameter | None = None
 
 
 #: The layer Parameter of each target of :func:`agents.am_mpc.model.cost_targets`.
@@ -200,6 +225,9 @@ class _Layer:
         self.s = cp.Variable(n_s, name="s")
         self.s_road = cp.Variable(n_s, name="s_road")
         self.s_stop = cp.Variable(n_s, name="s_stop")
+        # the dynamics as defined (for the dense backend's state map, :meth:`_state_map`)
+        self._chains: list[_ChainUse] = []
+        self._integrators: list[_Integrator] = []
 
     def solve(self, inst: Instance, *args: Any, **kwargs: Any) -> LayerResult:
         """Solve this layer's QP for ``inst`` (each layer takes its own further arguments)."""
@@ -230,6 +258,7 @@ class _Layer:
     def _heading_chain(self, th: cp.Variable, thd: cp.Variable, tdd: cp.Variable) -> list:
         """The heading chain of :meth:`agents.am_mpc.model.MotionModel.heading` (exact, linear
         in theta_dd) from the measured theta0, theta_d0: the angular layer and the joint SCP."""
+        self._chains.append(_ChainUse(self.model.heading_chain, (th, thd), (self.theta0, self.theta_d0), tdd))
         return self.model.heading_chain.rows([th, thd], tdd, [self.theta0, self.theta_d0])
 
     def _velocity_chain(self) -> list:
@@ -251,6 +280,7 @@ class _Layer:
         v, vc = self.v, self.v_c
         u = cp.hstack([self.past, vc[: N - d]]) if d > 0 else vc
         acc = (v[1:] - v[:-1]) / dt
+        self._chains.append(_ChainUse(self.model.actuator_chain, (v,), (self.v0,), vc, self.past, d))
         return [
             *self.model.actuator_chain.rows([v], u, [self.v0]),
             vc >= 0,
@@ -268,6 +298,67 @@ class _Layer:
         if self.past is not None:
             d = self.model.delay_steps
             self.set(self.past, self.model.applied_commands(last.v_c, inst.past_commands)[:d])
+
+    def _position_rows(
+        self,
+        pos: cp.Variable,
+        pos0: cp.Parameter,
+        couplings: Sequence[tuple[float, cp.Parameter, cp.Variable]],
+        offset: cp.Parameter | None = None,
+    ) -> cp.Constraint:
+        """``pos[i+1] = pos[i] + offset[i] + sum_k sign_k c_k[i] state_k[i]`` (the linearized or
+        exact position rows; ``pos[0] == pos0`` is a shared row), recorded for the state map."""
+        self._integrators.append(_Integrator(pos, pos0, tuple(couplings), offset))
+        rhs = pos[:-1] if offset is None else pos[:-1] + offset
+        for sign, coef, state in couplings:
+            term = cp.multiply(coef, state[:-1])
+            rhs = rhs + term if sign > 0 else rhs - term
+        return pos[1:] == rhs
+
+    def _state_map(self, qp: AffineQPData, eliminate: np.ndarray, r: np.ndarray) -> StateMap:
+        """The states as an affine function of the inputs and slacks, for the dense backend
+        (:mod:`agents.qp.parametric`): the chains' prediction matrices (:class:`LinearChain`),
+        then the position rows as cumulative sums; O(N n_y) per solve, no LU."""
+        row = {int(c): k for k, c in enumerate(eliminate)}
+        col = {int(c): k for k, c in enumerate(r)}
+        sl = qp.slices()
+        N, n_s, n_y = self.N, len(eliminate), len(r)
+
+        def rows(var: cp.Variable) -> slice:  # a state's rows in z_s (each state is contiguous)
+            cols = qp.columns(var)
+            return slice(row.get(int(cols[0]), 0), row.get(int(cols[-1]), -1) + 1)
+
+        def inputs(var: cp.Variable, count: int) -> slice:
+            cols = qp.columns(var)[:count]
+            return slice(col.get(int(cols[0]), 0), col.get(int(cols[-1]), -1) + 1) if count else slice(0, 0)
+
+        chains = [(c, [rows(v) for v in c.states], [sl[q.id] for q in c.initial], inputs(c.input, N - c.delay),
+                   None if c.past is None else sl[c.past.id]) for c in self._chains]
+        ints = [(rows(i.pos), sl[i.pos0.id], None if i.offset is None else sl[i.offset.id],
+                 [(sign, sl[coef.id], rows(state)) for sign, coef, state in i.couplings]) for i in self._integrators]
+
+        def state_map(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            m, M = np.zeros(n_s), np.zeros((n_s, n_y))
+            for use, state_rows, initial, cols, past in chains:
+                u = np.zeros(N)
+                if past is not None:
+                    u[: use.delay] = p[past]
+                free = use.chain.rollout([p[i][0] for i in initial], u)
+                for k, rs in enumerate(state_rows):
+                    m[rs] = free[k]
+                    M[rs, cols] = use.chain.forced[k][:, use.delay :]
+            for rs, pos0, offset, couplings in ints:
+                inc_m = np.zeros(N) if offset is None else p[offset].copy()
+                inc_M = np.zeros((N, n_y))
+                for sign, coef, state in couplings:
+                    c = sign * p[coef]
+                    inc_m += c * m[state][:-1]
+                    inc_M += c[:, None] * M[state][:-1]
+                m[rs] = p[pos0][0] + np.concatenate([[0.0], np.cumsum(inc_m)])
+                M[rs.start + 1 : rs.stop] = np.cumsum(inc_M, axis=0)
+            return m, M
+
+        return state_map
 
     def _objective(self, variables: Mapping[str, cp.Variable]) -> cp.Expression:
         """This QP's part of J: every term of :attr:`MotionModel.terms` on a signal among
@@ -330,7 +421,9 @@ class _Layer:
             )
         else:
             settings = {"clarabel": clarabel_settings(cfg.max_solver_iterations)}
-            self.solver = ParametricQP(self.problem, params, outputs, parse_chain(cfg.backend), states, settings)
+            self.solver = ParametricQP(
+                self.problem, params, outputs, parse_chain(cfg.backend), states, settings, state_map=self._state_map
+            )
 
 
 def clarabel_settings(max_iter: int) -> dict:
@@ -420,8 +513,8 @@ class AngularLayer(_Layer):
         cons = [
             *self._shared_constraints(),
             *self._heading_chain(th, thd, tdd),
-            x[1:] == x[:-1] + self.cx - cp.multiply(self.sx, th[:-1]),
-            y[1:] == y[:-1] + self.cy + cp.multiply(self.sy, th[:-1]),
+            self._position_rows(x, self.x0, [(-1.0, self.sx, th)], offset=self.cx),
+            self._position_rows(y, self.y0, [(1.0, self.sy, th)], offset=self.cy),
             tdd <= lim.yaw_accel_max_radps2,
             -(tdd) <= lim.yaw_accel_max_radps2,
             thd[1:] <= self.curv,  # min(theta_d_max, kappa v_hat): one row pair, not two
@@ -479,8 +572,8 @@ class VelocityLayer(_Layer):
         cons = self._shared_constraints() + self._velocity_chain()
         v, vc, x, y = self.v, self.v_c, self.x, self.y
         cons += [
-            x[1:] == x[:-1] + cp.multiply(self.cth, v[:-1]),
-            y[1:] == y[:-1] + cp.multiply(self.sth, v[:-1]),
+            self._position_rows(x, self.x0, [(1.0, self.cth, v)]),
+            self._position_rows(y, self.y0, [(1.0, self.sth, v)]),
         ]
         objective = self._objective({"v": v, "v_c": vc, "x": x, "y": y})
         self._build(objective, cons, {"v_c": vc, "v": v, "x": x, "y": y}, [v, x, y])

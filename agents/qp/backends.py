@@ -25,7 +25,7 @@ import scipy.sparse as sp
 
 from agents.qp.condense import INF, Condensed
 from agents.qp.data import AffineQPData, QPData
-from agents.qp.parametric import ParametricCondensed
+from agents.qp.parametric import ParametricCondensed, StateMapFactory
 
 #: Backend names accepted by :func:`make_backend`.
 BACKENDS = ("clarabel", "piqp", "dense")
@@ -204,6 +204,8 @@ class DenseBackend:
 
     :param eliminate: column indices of ``z`` to eliminate through the equality rows (the
         states), or None for a null-space basis.
+    :param state_map: for matrices that change per solve, an optional factory of the states
+        as a function of the inputs (:mod:`agents.qp.parametric`), used in place of a sparse LU.
     """
 
     name = "dense"
@@ -214,6 +216,7 @@ class DenseBackend:
         eliminate: np.ndarray | None = None,
         feas_tol: float = 1e-5,
         settings: dict | None = None,
+        state_map: StateMapFactory | None = None,
     ) -> None:
         import daqp  # noqa: PLC0415 - optional solver (the solvers extra)
 
@@ -224,7 +227,7 @@ class DenseBackend:
             _one_blas_thread()
         if not self.condensed.constant and eliminate is not None:
             try:  # matrices that change per solve: the structure is still classified once
-                self.condensed = ParametricCondensed(qp, eliminate)
+                self.condensed = ParametricCondensed(qp, eliminate, state_map=state_map)
             except (ValueError, RuntimeError):  # singular state block: recompute all per solve
                 pass
         self.feas_tol = feas_tol
@@ -296,6 +299,7 @@ def make_backend(
     qp: AffineQPData,
     eliminate: np.ndarray | None = None,
     settings: dict | None = None,
+    state_map: StateMapFactory | None = None,
 ):
     """A backend by name (:data:`BACKENDS`); ``settings``: per backend name, overrides of its
     solver settings (e.g. ``{"clarabel": {"max_iter": 50}, "dense": {"iter_limit": 500}}``)."""
@@ -305,5 +309,5 @@ def make_backend(
     if name == "piqp":
         return PiqpBackend(qp)
     if name == "dense":
-        return DenseBackend(qp, eliminate, settings=own)
+        return DenseBackend(qp, eliminate, settings=own, state_map=state_map)
     raise ValueError(f"unknown QP backend {name!r}; choose one of {BACKENDS}")

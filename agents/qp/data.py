@@ -185,6 +185,11 @@ class AffineQPData:
             parts.append(a)
         return np.concatenate(parts) if parts else np.zeros(0)
 
+    def slices(self) -> dict[int, slice]:
+        """Where each parameter (by id) lies in ``p`` (flattened in C order, see :meth:`pack`)."""
+        bounds = np.concatenate([[0], np.cumsum(self.sizes)]).astype(int)
+        return {param.id: slice(int(a), int(b)) for param, a, b in zip(self.params, bounds[:-1], bounds[1:])}
+
     def at(self, p: np.ndarray) -> QPData:
         """The QP data at parameter vector ``p``."""
         P_data = self.P0 if self.P_constant else self.P0 + self.GP @ p

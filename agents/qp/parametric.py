@@ -10,9 +10,20 @@ simple bounds, which row pairs become one two-sided row, which rows are empty. I
 once from two random parameter vectors (a row is a bound only if its one coefficient is the
 same at both, a pair only if the rows are negatives of each other at both), so the per-solve
 work is arithmetic on index arrays.
+
+A caller that knows its dynamics can pass a **state map** (``state_map``: a factory
+``(qp, eliminate, r) -> map``, ``map(p) -> (m_s, M_s)``) that gives ``z_s = m_s + M_s y``
+directly, e.g. from the prediction matrices of its chains and cumulative sums of its position
+rows (:mod:`agents.am_mpc.layers`), in place of the sparse LU of ``E_s(p)`` per solve. It is
+checked once against the LU at two random parameter vectors and dropped (with a warning) if
+it disagrees, so a wrong map costs speed, never a wrong solution; the recovered ``z`` is
+checked against the whole QP after every solve in any case (:class:`agents.qp.backends.DenseBackend`).
 """
 
 from __future__ import annotations
+
+import warnings
+from collections.abc import Callable
 
 import numpy as np
 import scipy.sparse as sp
@@ -51,10 +62,18 @@ class _Block:
         return self._dense
 
 
+#: ``map(p) -> (m_s, M_s)``: the eliminated columns (in ``eliminate``'s order) as an affine
+#: function ``z_s = m_s + M_s y`` of the kept columns ``y`` (in ``r``'s order, increasing).
+StateMap = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+#: ``factory(qp, eliminate, r) -> StateMap``, called once per QP.
+StateMapFactory = Callable[[AffineQPData, np.ndarray, np.ndarray], StateMap]
+
+
 class ParametricCondensed:
     """State elimination and DAQP rows for a QP with parameter-dependent ``A`` / ``P``.
 
     :param eliminate: the state columns (one per equality row).
+    :param state_map: optional factory of a :data:`StateMap` (see the module docstring).
     :raises ValueError: if the state block is singular at a random parameter vector (then
         :class:`agents.qp.condense.Condensed` recomputes everything per solve instead).
     """
@@ -64,7 +83,9 @@ class ParametricCondensed:
     constant = False
     state_elimination = True
 
-    def __init__(self, qp: AffineQPData, eliminate: np.ndarray, seed: int = 0) -> None:
+    def __init__(
+        self, qp: AffineQPData, eliminate: np.ndarray, seed: int = 0, state_map: StateMapFactory | None = None
+    ) -> None:
         n, ne = qp.n, qp.n_eq
         if len(eliminate) != ne:
             raise ValueError(f"{len(eliminate)} state columns for {ne} equality rows")
@@ -76,17 +97,38 @@ class ParametricCondensed:
         self.E_s, self.E_r = _Block(qp, rows_eq, self.s), _Block(qp, rows_eq, self.r)
         self.G_s, self.G_r = _Block(qp, rows_in, self.s), _Block(qp, rows_in, self.r)
         rng = np.random.default_rng(seed)
-        samples = [self._condense(qp.at(rng.standard_normal(qp.n_params)))[2] for _ in range(2)]
+        self.state_map: StateMap | None = None
+        points = [qp.at(rng.standard_normal(qp.n_params)) for _ in range(2)]
+        samples = [self._condense(data)[2] for data in points]
+        if state_map is not None:
+            self.state_map = self._checked(state_map(qp, self.s, self.r), points)
         self._classify(*samples)
 
+    def _checked(self, state_map: StateMap, points: list[QPData]) -> StateMap | None:
+        """``state_map`` if it equals the LU elimination at ``points`` (rel. 1e-9), else None."""
+        for data in points:
+            m_lu, M_lu, _, _ = self._condense(data, lu_only=True)
+            m_s, M_s = state_map(data.p)
+            scale = max(1.0, float(np.max(np.abs(M_lu), initial=0.0)), float(np.max(np.abs(m_lu), initial=0.0)))
+            if M_s.shape != M_lu.shape or not (
+                np.allclose(M_s, M_lu, rtol=0.0, atol=1e-9 * scale) and np.allclose(m_s, m_lu, rtol=0.0, atol=1e-9 * scale)
+            ):
+                warnings.warn("the state map disagrees with the QP's equality rows; using the LU", stacklevel=3)
+                return None
+        return state_map
+
     # -- per solve: the elimination -------------------------------------------------------
-    def _condense(self, data: QPData):
-        """(m_s, M_s, G M, g, P) at ``data``: ``z_s = m_s + M_s y``; rows ``G M y <= g``."""
+    def _condense(self, data: QPData, lu_only: bool = False):
+        """(m_s, M_s, G M, g) at ``data``: ``z_s = m_s + M_s y``; rows ``G M y <= g``. The
+        elimination by the state map if there is one (and not ``lu_only``), else the LU."""
         ne = self.qp.n_eq
         A = data.A_data
-        lu = scipy.sparse.linalg.splu(self.E_s.at(A))
-        M_s = -lu.solve(self.E_r.dense(A))
-        m_s = lu.solve(data.b[:ne])
+        if self.state_map is not None and not lu_only:
+            m_s, M_s = self.state_map(data.p)
+        else:
+            lu = scipy.sparse.linalg.splu(self.E_s.at(A))
+            M_s = -lu.solve(self.E_r.dense(A))
+            m_s = lu.solve(data.b[:ne])
         G_s = self.G_s.at(A)
         GM = np.asarray(G_s @ M_s) + self.G_r.dense(A)
         g = data.b[ne:] - G_s @ m_s

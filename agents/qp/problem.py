@@ -19,6 +19,7 @@ import numpy as np
 
 from agents.qp.backends import BACKENDS, BackendResult, make_backend
 from agents.qp.data import AffineQPData
+from agents.qp.parametric import StateMapFactory
 
 
 @dataclass
@@ -76,6 +77,8 @@ class ParametricQP:
         or not exactly as many columns as equality rows: a null-space basis.
     :param settings: solver setting overrides per backend name, e.g.
         ``{"clarabel": {"max_iter": 50}}`` (:func:`agents.qp.backends.make_backend`).
+    :param state_map: the dense backend's optional shortcut for the elimination when the
+        matrices change per solve (:mod:`agents.qp.parametric`); checked once, never trusted.
     """
 
     def __init__(
@@ -86,6 +89,7 @@ class ParametricQP:
         chain: Sequence[str] = ("clarabel",),
         states: Sequence[cp.Variable] = (),
         settings: dict | None = None,
+        state_map: StateMapFactory | None = None,
     ) -> None:
         if not chain:
             raise ValueError("the backend chain is empty")
@@ -100,7 +104,7 @@ class ParametricQP:
             aux = self.data.auxiliary_columns(problem.variables())
             eliminate = np.concatenate([self.data.columns(v) for v in states] + [aux])
         self.chain = tuple(chain)
-        self.backends = [make_backend(name, self.data, eliminate, settings) for name in self.chain]
+        self.backends = [make_backend(name, self.data, eliminate, settings, state_map) for name in self.chain]
         self.stats = ChainStats(backends={name: BackendStats() for name in self.chain})
 
     def pack(self, values: Mapping[Any, object] | None = None) -> np.ndarray:
