@@ -20,6 +20,7 @@ from agents.am_mpc.layers import AngularLayer, VelocityLayer, localize
 from agents.am_mpc.model import (
     MotionModel,
     collision_violation,
+    cost_targets,
     cost_terms,
     road_violation,
     stop_violation,
@@ -134,3 +135,14 @@ def test_qp_dynamics_equal_the_numpy_rollout_at_the_linearization_point(layer_cl
     assert len(equalities) >= 4
     for c in equalities:
         assert float(np.max(np.abs(c.residual))) <= 1e-9, c
+
+
+def test_stacked_terms_equal_the_terms_one_by_one():
+    """cost_terms evaluates J's terms as one stacked mat-vec: the same values as each term's own."""
+    model = MotionModel(load_am_config({"cost": {"command_step": 0.3}}))
+    rng = np.random.default_rng(9)
+    inst = random_instance(model, rng)
+    plan = model.rollout(inst, rng.uniform(5, 20, model.N), rng.uniform(-0.2, 0.2, model.N))
+    targets = cost_targets(model, inst)
+    one_by_one = [t.value(getattr(plan, t.signal), targets) for t in model.terms]
+    np.testing.assert_allclose(model._stack.values(plan, targets), one_by_one, rtol=1e-12)

@@ -198,6 +198,7 @@ class MotionModel:
         self.actuator_chain = actuator_chain(self.alpha, self.N)
         #: the quadratic terms of J (:func:`quadratic_terms`), built once
         self.terms = quadratic_terms(config)
+        self._stack = TermStack(self.terms)
 
     def with_actuator(self, tau_s: float, dead_time_s: float = 0.0) -> MotionModel:
         """A copy using an identified first-order actuator."""
@@ -431,6 +432,39 @@ def quadratic_terms(config: AMConfig) -> tuple[QuadraticTerm, ...]:
     return tuple(t for t in terms if np.any(t.weights != 0.0))
 
 
+class TermStack:
+    """All :class:`QuadraticTerm` s as one matrix on the stacked signals, to evaluate them with
+    one mat-vec (J is evaluated after every layer; 12 small mat-vecs cost ~3x as much)."""
+
+    def __init__(self, terms: Sequence[QuadraticTerm]) -> None:
+        self.signals = sorted({t.signal for t in terms})
+        self.targets = sorted({t.target for t in terms if t.target is not None})
+        sizes = {t.signal: t.L.shape[1] for t in terms}
+        start = dict(zip(self.signals, np.cumsum([0] + [sizes[s] for s in self.signals])))
+        n = int(sum(sizes.values()))
+        blocks, coef, target, owner = [], [], [], []
+        for k, t in enumerate(terms):
+            block = np.zeros((t.L.shape[0], n))
+            block[:, start[t.signal] : start[t.signal] + sizes[t.signal]] = t.L
+            blocks.append(block)
+            coef.append(np.zeros(t.L.shape[0]) if t.coef is None else t.coef)
+            target.append(np.full(t.L.shape[0], -1 if t.target is None else self.targets.index(t.target)))
+            owner.append(np.full(t.L.shape[0], k))
+        self.L = np.vstack(blocks) if blocks else np.zeros((0, n))
+        self.weights = np.concatenate([t.weights for t in terms]) if terms else np.zeros(0)
+        self.coef = np.concatenate(coef) if coef else np.zeros(0)
+        self._target = np.concatenate(target) if target else np.zeros(0, int)
+        self._owner = np.concatenate(owner) if owner else np.zeros(0, int)
+        self.count = len(terms)
+
+    def values(self, plan: Plan, targets: Mapping[str, float]) -> np.ndarray:
+        """Every term's value (len(terms),) at ``plan``."""
+        z = np.concatenate([getattr(plan, s) for s in self.signals])
+        t = np.append([targets[name] for name in self.targets], 0.0)[self._target]  # -1: no target (coef 0)
+        r = self.L @ z - self.coef * t
+        return np.bincount(self._owner, weights=self.weights * r * r, minlength=self.count)
+
+
 def cost_targets(model: MotionModel, inst: Instance) -> dict[str, float]:
     """The scalars the tracking terms of J follow (the layers' Parameters of the same names)."""
     return {
@@ -472,8 +506,8 @@ def cost_terms(model: MotionModel, inst: Instance, plan: Plan) -> dict[str, floa
     :attr:`MotionModel.terms` and :data:`SLACK_TERMS`, summed by name."""
     targets = cost_targets(model, inst)
     out = dict.fromkeys([t.name for t in model.terms] + [t.name for t in SLACK_TERMS], 0.0)
-    for term in model.terms:
-        out[term.name] += term.value(getattr(plan, term.signal), targets)
+    for term, value in zip(model.terms, model._stack.values(plan, targets)):  # = term.value(...)
+        out[term.name] += float(value)
     w = model.config.cost
     for slack in SLACK_TERMS:
         out[slack.name] += getattr(w, slack.weight) * float(np.sum(slack.violation(plan, inst)))
