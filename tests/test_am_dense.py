@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from agents.am_mpc.config import load_am_config
-from agents.am_mpc.instances import following_instance
 from agents.am_mpc.joint import JointLayer
 from agents.am_mpc.layers import AngularLayer, VelocityLayer, localize
 from agents.am_mpc.model import MotionModel
+from tests.am_instances import following_instance
 
 pytest.importorskip("daqp")
 
