@@ -127,7 +127,10 @@ def bench_n(n_steps: int, instances: list, reset_args: tuple, n_rebuild: int) ->
         return sol.u, sol.objective
 
     methods: dict[str, Callable[[int], tuple | None]] = {f"fast/{c}": fast_solve(fast[c]) for c in CHAINS}
-    methods["agent step"] = lambda i: agent.act(instances[i]) and None
+    def agent_step(i: int) -> None:
+        agent.act(instances[i])  # timed only (no optimum to check)
+
+    methods["agent step"] = agent_step
     methods["clarabel new"] = clarabel_new
     methods["cvxpy DPP"] = cvxpy_dpp
     times: dict[str, list[float]] = {k: [] for k in methods}
