@@ -87,6 +87,11 @@ def test_short_episode_in_the_env():
     assert env.action_space.contains(action)
     assert action[0] == -1.0 and action[1] == 0.0
     assert agent.stats().emergency_brakes == 1 and agent.stats().fallbacks == 0
+    # the counters are the episode's: a reset clears them (the identified actuator stays)
+    _, info = env.reset(seed=1)
+    agent.reset(env.observation_space, env.action_space, info)
+    s = agent.stats()
+    assert s.solves == s.emergency_brakes == s.fallbacks == 0 and s.qp_solves_mean == 0.0 and s.actuator_identified
 
 
 def test_model_heading_is_the_direction_of_motion():

@@ -29,10 +29,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from agents.evaluation.figures import save_figure
 from agents.evaluation.results import ResultsDir, safe_name
+from av_mpc_env.env_config import EgoConfig
 from agents.evaluation.sweep import COLUMN_PREFIX
 
 TRUE_TAU = COLUMN_PREFIX + "env.ego.actuator.tau_s"
@@ -80,7 +80,7 @@ def _modelled_tau(res: ResultsDir, scenario: str, agent: str, cell: dict[str, An
             label = col[len(COLUMN_PREFIX + "agent"):].split("]")[0].lstrip("[") if "[" in col else None
             if label is None or label == agent:
                 return float(value)
-    cfg = _yaml(res.path / "config" / f"{safe_name('agent-' + agent)}.yaml")
+    cfg = res.saved_config(f"agent-{agent}")
     actuator = cfg.get("actuator")
     if not isinstance(actuator, dict):
         actuator = {}
@@ -88,12 +88,8 @@ def _modelled_tau(res: ResultsDir, scenario: str, agent: str, cell: dict[str, An
         return float(cfg["actuator_tau_s"])
     if actuator.get("model") in ("first_order", "identified") and actuator.get("tau_s"):
         return float(actuator["tau_s"])
-    scen = _yaml(res.path / "config" / f"scenario-{scenario}.yaml")
-    return float(scen.get("ego", {}).get("actuator", {}).get("tau_s", 0.5))
-
-
-def _yaml(path: Path) -> dict[str, Any]:
-    return (yaml.safe_load(path.read_text(encoding="utf-8")) or {}) if path.exists() else {}
+    scen = res.saved_config(f"scenario-{scenario}")
+    return float(scen.get("ego", {}).get("actuator", {}).get("tau_s", EgoConfig().actuator.tau_s))
 
 
 def write_sweep_outputs(res: ResultsDir, rows: list[dict[str, Any]], figures: bool = True) -> tuple[list[str], list[Path]]:
