@@ -32,8 +32,8 @@ import numpy as np
 
 from agents.evaluation.figures import save_figure
 from agents.evaluation.results import ResultsDir, safe_name
-from av_mpc_env.env_config import EgoConfig
 from agents.evaluation.sweep import COLUMN_PREFIX
+from av_mpc_env.env_config import EgoConfig
 
 TRUE_TAU = COLUMN_PREFIX + "env.ego.actuator.tau_s"
 #: (metric id, label): the four quantities of every heatmap and degradation curve
