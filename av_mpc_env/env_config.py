@@ -17,6 +17,7 @@ import copy
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
 from highway_env.vehicle.kinematics import Vehicle
 
 from av_mpc_env.actuators import ActuatorConfig, SteeringConfig
@@ -274,6 +275,17 @@ class ScenarioConfig:
         it): the value at ``event_time_from`` if there is one, else ``event_time_s``."""
         value = self._event_time_value()
         return self.event_time_s if value is None else float(value)
+
+    def drawn(self, rng: np.random.Generator) -> ScenarioConfig:
+        """This config, or in the randomized variant one draw of its ``randomization`` ranges
+        from ``rng`` (uniform, in the order of the ranges)."""
+        if not self.randomized or not self.randomization:
+            return self
+        data = to_dict(self)
+        for r in self.randomization:
+            value = rng.uniform(r.low, r.high)
+            set_dotted(data, r.key, int(round(value)) if r.integer else float(value))
+        return from_dict(ScenarioConfig, data, where=f"{self.scenario} (randomized draw)")
 
     @property
     def target_lane(self) -> int:

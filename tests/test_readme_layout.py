@@ -57,9 +57,10 @@ def test_layout_parser_sees_a_missing_path() -> None:
 
 @pytest.mark.parametrize("package", ["av_mpc_env", "agents"])
 def test_docstrings_cite_files_in_the_repository(package) -> None:
-    """``docs/...`` and ``configs/...`` paths named in the package's code exist."""
+    """``docs/...`` and ``configs/...`` paths named in the package's code exist (and none in ``spec/`` or
+    ``shared/``, which are not part of the project)."""
     cited = set()
     for path in (ROOT / package).rglob("*.py"):
-        cited |= {(m, path.name) for m in re.findall(r"\b((?:docs|configs)/[\w./-]+\.(?:md|yaml|py))", path.read_text())}
+        cited |= {(m, path.name) for m in re.findall(r"\b((?:docs|configs|spec|shared)/[\w./-]+\.(?:md|yaml|py))", path.read_text())}
     missing = sorted((m, f) for m, f in cited if not (ROOT / m).exists() and "<" not in m)
     assert not missing, f"cited but not in the repository: {missing}"

@@ -26,7 +26,6 @@ and the stop light in :class:`~av_mpc_env.road.ScenarioRoad`, observations in
 from __future__ import annotations
 
 import copy
-import dataclasses
 from typing import Any
 
 import numpy as np
@@ -36,8 +35,9 @@ from highway_env.envs.common.observation import KinematicObservation
 from av_mpc_env.action_scale import ActionScale
 from av_mpc_env.actions import LongitudinalLateralAction
 from av_mpc_env.actuators import SteeringActuator, make_actuator
-from av_mpc_env.config import ConfigError, deep_merge, from_dict, to_dict
-from av_mpc_env.env_config import ROAD_END_MARGIN_M, ScenarioConfig, set_dotted
+from av_mpc_env.config import ConfigError, deep_merge, to_dict
+from av_mpc_env.env_config import ROAD_END_MARGIN_M
+from av_mpc_env.highway_config import config_edits, highway_config
 from av_mpc_env.metrics import MetricsRecorder
 from av_mpc_env.observations import BothObservation, KinematicsObservation, SceneObservation
 from av_mpc_env.registry import load_scenario_config
@@ -46,16 +46,8 @@ from av_mpc_env.rewards import reward_terms, total_reward
 from av_mpc_env.road import ScenarioRoad
 from av_mpc_env.vehicles import LaggedIDMVehicle, LaggedVehicle, ScriptedVehicle
 
-_SCENARIO_KEYS = frozenset(f.name for f in dataclasses.fields(ScenarioConfig))
-
 EGO_COLOR = (50, 200, 0)  # highway-env's ego green
 SCRIPTED_COLOR = (230, 140, 0)  # scripted vehicles in orange; IDM traffic stays blue
-#: highway-env config keys that mirror ``ScenarioConfig.render``
-_RENDER_KEYS = {"screen_width": "screen_width", "screen_height": "screen_height", "scaling": "scaling",
-                "centering_position": "centering_position"}
-#: highway-env config keys read live by its viewer (editing them needs no reset)
-_LIVE_KEYS = frozenset({"show_trajectories", "render_agent", "offscreen_rendering", "manual_control",
-                        "real_time_rendering"})
 
 
 class ScenarioEnv(AbstractEnv):
@@ -118,18 +110,7 @@ class ScenarioEnv(AbstractEnv):
         super().configure(None)
 
     def _sync_highway_config(self) -> None:
-        c = self.base_cfg
-        self.config.update(to_dict(c))
-        self.config.update(
-            {
-                "simulation_frequency": c.simulation_frequency,
-                "policy_frequency": c.policy_frequency,
-                "screen_width": c.render.screen_width,
-                "screen_height": c.render.screen_height,
-                "scaling": c.render.scaling,
-                "centering_position": list(c.render.centering_position),
-            }
-        )
+        self.config.update(highway_config(self.base_cfg))
         self._synced_config = copy.deepcopy(self.config)
 
     def _apply_config_edits(self) -> None:
@@ -140,34 +121,13 @@ class ScenarioEnv(AbstractEnv):
         """
         synced = self._synced_config
         try:
-            overrides = self._config_edits(synced)
+            overrides = config_edits(self.config, synced)
             if overrides:
                 self.configure(overrides)
         except ConfigError as exc:
             self.config.clear()
             self.config.update(copy.deepcopy(synced))
             raise ConfigError(f"env.unwrapped.config: {exc} (the edit was undone)") from None
-
-    def _config_edits(self, synced: dict[str, Any]) -> dict[str, Any]:
-        removed = sorted(set(synced) - set(self.config))
-        if removed:
-            raise ConfigError(f"key(s) {removed} were deleted; change settings with "
-                              "env.unwrapped.configure({...}) or gym.make(id, config={...})")
-        overrides: dict[str, Any] = {}
-        for key, value in self.config.items():
-            if key in synced and synced[key] == value:
-                continue
-            if key in _RENDER_KEYS:
-                overrides.setdefault("render", {})[_RENDER_KEYS[key]] = value
-            elif key in _SCENARIO_KEYS and key != "scenario":
-                overrides[key] = value
-            elif key not in _LIVE_KEYS:
-                raise ConfigError(
-                    f"[{key!r}] is not a setting of this env (it would be ignored); "
-                    f"settings: {', '.join(sorted(_SCENARIO_KEYS - {'scenario'}))}; "
-                    "set them with env.unwrapped.configure({...}) or gym.make(id, config={...})"
-                )
-        return overrides
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
         """highway-env's reset, after applying edits of ``env.unwrapped.config``."""
@@ -210,7 +170,7 @@ class ScenarioEnv(AbstractEnv):
 
     # ------------------------------------------------------------------ episode set-up
     def _reset(self) -> None:
-        self.cfg = self._draw_config()
+        self.cfg = self.base_cfg.drawn(self.np_random)
         self.decision_steps = 0
         self._episode_over = False
         self.road = ScenarioRoad(self.cfg.road, self.cfg.stop_line, self.cfg.simulation_frequency, self.np_random)
@@ -224,17 +184,6 @@ class ScenarioEnv(AbstractEnv):
             event_time_s=self.cfg.event_start_s,
         )
         self.recorder.record_road(self.road, self.vehicle)
-
-    def _draw_config(self) -> ScenarioConfig:
-        """The base config, or in the randomized variant one draw of its ranges."""
-        base = self.base_cfg
-        if not base.randomized or not base.randomization:
-            return base
-        data = to_dict(base)
-        for r in base.randomization:
-            value = self.np_random.uniform(r.low, r.high)
-            set_dotted(data, r.key, int(round(value)) if r.integer else float(value))
-        return from_dict(ScenarioConfig, data, where=f"{base.scenario} (randomized draw)")
 
     def _create_ego(self) -> None:
         c = self.cfg
