@@ -290,8 +290,8 @@ class ScenarioEnv(AbstractEnv):
 
     @property
     def time_s(self) -> float:
-        """Elapsed simulated time [s], from the integer step count."""
-        return self.sim_steps / self.cfg.simulation_frequency
+        """Elapsed simulated time [s], from the integer step count (the road's clock)."""
+        return 0.0 if self.road is None else self.road.time_s
 
     # ------------------------------------------------------------------ rewards, ends, info
     def _rewards(self, action: Any) -> dict[str, float]:
