@@ -116,6 +116,18 @@ def test_no_import_circle_in_av_mpc_env() -> None:
     assert not found, f"{len(found)} import circle(s) in {PACKAGE}:\n" + "\n".join(describe(graph, c) for c in found)
 
 
+def test_env_imports_nothing_from_agents() -> None:
+    """``av_mpc_env`` stands alone: no import of ``agents`` anywhere in it (README "Layout")."""
+    found = []
+    for module, path in module_names().items():
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, (ast.Import, ast.ImportFrom)):
+                names = _imported(node, module, path.name == "__init__.py")
+                heads = names if isinstance(node, ast.Import) else names[:1]  # a from-import: its module
+                found += [f"{module} (line {node.lineno})" for n in heads if n.split(".")[0] == "agents"]
+    assert not found, f"av_mpc_env imports agents: {found}"
+
+
 if __name__ == "__main__":
     g = import_graph()
     cs = circles(g)
