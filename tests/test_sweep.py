@@ -122,7 +122,7 @@ def test_agent_env_overrides_only_that_agents_episodes(tmp_path: Path, capsys) -
     assert "env of agent idm" in err and "'warp' is not allowed" in err and "\n" not in err
 
 
-@pytest.mark.parametrize(("name", "n_tasks"), [("lag-robustness", 8000), ("ood-scenarios", 3120)])
+@pytest.mark.parametrize(("name", "n_tasks"), [("lag-robustness", 5480), ("lag-robustness-acceptance", 640), ("ood-scenarios", 3120)])
 def test_shipped_sweep_experiments_expand_and_validate(name: str, n_tasks: int) -> None:
     from agents.evaluation.sweep import validate_tasks
 
@@ -138,3 +138,32 @@ def test_python_api_rejects_a_bad_sweep_before_any_episode(tmp_path: Path) -> No
 
     with pytest.raises(ConfigError, match=r"tau_s = -1.0 \(scenario leader-braking\)"):
         run_experiment(_write(tmp_path, {"env.ego.actuator.tau_s": [0.25, -1.0]}))
+
+
+def test_agent_cells_restrict_an_agent_to_its_cells(tmp_path: Path, capsys) -> None:
+    agents = ["idm", {"agent": "idm-follower", "label": "follower", "cells": {"env.ego.actuator.tau_s": [1.0]}}]
+    path = _write(tmp_path, {"env.ego.actuator.tau_s": [0.25, 1.0]}, agents=agents)
+    tasks = tasks_of(load_experiment(path))
+    cells = {(t.agent.name, t.sweep[0][1]) for t in tasks}
+    assert cells == {("idm", 0.25), ("idm", 1.0), ("follower", 1.0)}
+    assert len(tasks) == 3 * 2
+    for bad, message in [({"env.ego.actuator.tau_s": [0.5]}, "agents.follower.cells.env.ego.actuator.tau_s: [0.5] not among"),
+                         ({"env.ego.actuator.dead_time_s": [0.0]}, "not a swept key of this agent's scenarios"),
+                         ({"env.ego.actuator.tau_s": []}, "a non-empty list")]:
+        agents[1]["cells"] = bad  # type: ignore[index]
+        path = _write(tmp_path, {"env.ego.actuator.tau_s": [0.25, 1.0]}, agents=agents)
+        assert main(["evaluate", "--experiment", str(path), "--out", str(tmp_path / "bad"), "--quiet"]) == 2
+        err = capsys.readouterr().err.strip()
+        assert message in err and "\n" not in err
+    assert not (tmp_path / "bad").exists()
+
+
+def test_paired_differences_pair_the_same_seed_in_the_same_cell() -> None:
+    from agents.evaluation.report import paired_differences
+
+    def row(agent: str, tau: float, jerk: float) -> dict:
+        return {"scenario": "cut-in", "agent": agent, "seed": 0, TAU: tau, "rms_jerk": jerk}
+
+    rows = [row("ref", 0.25, 1.0), row("ref", 1.0, 5.0), row("other", 0.25, 2.0), row("other", 1.0, 9.0)]
+    d = paired_differences(rows, "ref", metrics=("rms_jerk",))["cut-in"]["other"]["rms_jerk"]
+    assert d["n"] == 2 and d["mean"] == pytest.approx((1.0 + 4.0) / 2)

@@ -10,6 +10,7 @@ An experiment is a YAML file in ``configs/experiments/`` (see ``paper-cut-in.yam
       - {agent: mpc-no-penalty, label: mpc-no-penalty-tight, config: {mpc: {a_min_mps2: -0.981}}}
       - {agent: ppo, scenarios: [cut-in]}   # only where a model was trained
       - {agent: am-mpc, env: {action: {mode: velocity}}}   # env overrides for this agent only
+      - {agent: joint-mpc, cells: {env.ego.actuator.tau_s: [0.5]}}   # only these sweep cells
     episodes: 1                  # seeds seed .. seed + episodes - 1, the same for every agent
     seed: 0
     reference: pd                # paired differences against this agent (default: the first)
@@ -56,6 +57,10 @@ class AgentSpec:
     #: env overrides for this agent's episodes only, merged last, e.g. ``{action: {mode: velocity}}``
     #: for an agent that commands speeds (validated with every scenario's config before the run)
     env: dict[str, Any] = field(default_factory=dict)
+    #: run only in the sweep cells whose value of each of these sweep keys is in its list, e.g.
+    #: ``{env.ego.actuator.tau_s: [0.1, 0.5, 1.0]}`` for a slow agent on a coarser grid; a
+    #: scenario that does not sweep the key runs every cell (:func:`agents.evaluation.sweep.runs_in`)
+    cells: dict[str, Any] = field(default_factory=dict)
 
     def runs_on(self, scenario: str) -> bool:
         return not self.scenarios or scenario in self.scenarios

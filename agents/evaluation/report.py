@@ -27,6 +27,7 @@ import numpy as np
 
 from agents.evaluation.figures import make_figures
 from agents.evaluation.results import ResultsDir
+from agents.evaluation.sweep import row_cell_id
 from agents.evaluation.sweep_figures import write_sweep_outputs
 from agents.evaluation.video import video_links
 from av_mpc_env.metrics import METRIC_NAMES
@@ -97,8 +98,9 @@ def paired_differences(
 ) -> dict[str, dict[str, dict[str, Any]]]:
     """{scenario: {agent: {metric: {n, mean, ci95, ci95_low, ci95_high}}}}: the per-seed
     difference agent - ``reference`` on the seeds both ran (paired), for every other agent of
-    a scenario the reference ran on. A metric missing from the rows is left out."""
-    by_key = {(r["scenario"], r["agent"], r["seed"]): r for r in rows}
+    a scenario the reference ran on. A metric missing from the rows is left out. In a sweep a
+    pair is the same seed in the same cell (every cell both agents ran)."""
+    by_key = {(r["scenario"], r["agent"], (r["seed"], row_cell_id(r))): r for r in rows}
     out: dict[str, dict[str, dict[str, Any]]] = {}
     for scenario in dict.fromkeys(r["scenario"] for r in rows):
         ref_seeds = [k[2] for k in by_key if k[0] == scenario and k[1] == reference]

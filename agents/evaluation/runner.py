@@ -127,7 +127,7 @@ def tasks_of(exp: Experiment, trace_seeds: Iterable[int] | None = None, all_trac
         agent_base = {a.name: _agent_defaults(a) for a in agents} if any(x.target == "agent" for x in axes) else {}
         for cell in sweep.cells(axes):
             cell_env = deep_merge(env, sweep.env_override(base, cell, exp.randomized)) if axes else env
-            for agent in agents:
+            for agent in (a for a in agents if sweep.runs_in(a, cell)):
                 spec_ = sweep.agent_override(agent, agent_base.get(agent.name, {}), cell)
                 agent_env = deep_merge(cell_env, agent.env) if agent.env else cell_env
                 tasks += [

@@ -10,6 +10,8 @@ Cartesian product of the lists (first key varies slowest)::
       agent[am-mpc in lane].actuator.tau_s: [0.25, 0.5]     # into the agent labelled "am-mpc in lane" only
     scenario_sweeps:                                        # extra axes for one scenario only
       leader-braking: {env.vehicles.0.timeline.0.accel_mps2: [-6.0, -7.0, -8.0]}
+    agents:
+      - {agent: am-mpc, cells: {env.ego.actuator.tau_s: [0.1, 1.0]}}  # a slow agent on fewer cells
 
 Every cell runs the experiment's seeds (the same seeds in every cell: paired comparisons),
 for every agent and scenario. Each results row carries its cell's values in columns named
@@ -26,6 +28,10 @@ Choices:
 * In a randomized run, a swept env key that the scenario's ``randomization`` also draws is
   fixed at the swept value in that cell: its range is dropped, the other ranges are still
   drawn per seed (so e.g. an out-of-range leader deceleration is not overwritten).
+* An agent's ``cells:`` restricts it to the cells whose value of each listed key is in its
+  list (a subset of the key's sweep values; a scenario without that axis runs all its cells):
+  a costly agent can run a coarser grid. Its missing cells are empty in the tables and
+  heatmaps, and paired comparisons pair only the cells both agents ran.
 * Every cell's resolved config goes through the validated loaders
   (:func:`~av_mpc_env.load_scenario_config`, :func:`~agents.base.make_agent`) before the
   first episode, so an unknown key, an empty list or an out-of-range value is one line
@@ -206,7 +212,8 @@ def describe_cell(cell: Cell, scenario: str | None = None) -> str:
 
 
 def check_labels(exp: Experiment) -> None:
-    """``agent[<label>]`` must name an agent of the experiment."""
+    """``agent[<label>]`` must name an agent of the experiment; an agent's ``cells:`` must
+    name swept keys and values of the scenarios it runs on."""
     labels = {a.name for a in exp.agents}
     for scenario in exp.scenarios:
         for axis in axes_for(exp, scenario):
@@ -214,6 +221,31 @@ def check_labels(exp: Experiment) -> None:
                 raise ConfigError(
                     f"sweep {axis.key}: no agent labelled {axis.agent_label!r}; labels: {', '.join(sorted(labels))}"
                 )
+    for agent in exp.agents:
+        _check_cells(exp, agent)
+
+
+def _check_cells(exp: Experiment, agent: AgentSpec) -> None:
+    swept: dict[str, set[Any]] = {}
+    for scenario in (s for s in exp.scenarios if agent.runs_on(s)):
+        for axis in axes_for(exp, scenario):
+            swept.setdefault(axis.key, set()).update(axis.values)
+    for key, values in agent.cells.items():
+        where = f"agents.{agent.name}.cells.{key}"
+        if key not in swept:
+            raise ConfigError(f"{where}: not a swept key of this agent's scenarios; swept: {', '.join(swept) or 'none'}")
+        if not isinstance(values, (list, tuple)) or not values:
+            raise ConfigError(f"{where}: a non-empty list of the sweep's values, got {values!r}")
+        extra = [v for v in values if v not in swept[key]]
+        if extra:
+            raise ConfigError(f"{where}: {extra} not among the sweep's values {sorted(swept[key], key=repr)}")
+
+
+def runs_in(agent: AgentSpec, cell: Cell) -> bool:
+    """Whether ``agent`` runs in ``cell``: each of its ``cells:`` keys that the cell sweeps has a
+    listed value."""
+    values = {axis.key: value for axis, value in cell}
+    return all(values[key] in allowed for key, allowed in agent.cells.items() if key in values)
 
 
 def validate_tasks(tasks: list[Any]) -> None:
@@ -262,4 +294,6 @@ def episode_count(exp: Experiment, total: int, done: int = 0) -> str:
                       f"{'/'.join(str(n_cells[s]) for s in exp.scenarios)} sweep cells (per scenario) x ")
     text = (f"{total} episodes: {len(exp.scenarios)} scenario(s) x {cells_text}{len(exp.agents)} agent(s) "
             f"x {exp.episodes} seed(s)")
+    if any(a.scenarios or a.cells for a in exp.agents):
+        text += " at most (some agents run on fewer scenarios or cells)"
     return text + (f"; {done} already done, {total - done} to run" if done else "")

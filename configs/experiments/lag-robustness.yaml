@@ -8,14 +8,16 @@ description: >
   time. The speed-shaping family, PD, IDM and PPO drive the acceleration-mode ego
   (acceleration commands through the lag); the AM agents command speeds (velocity mode: the
   lag acts on the speed, the AM paper's setting, as in am-actuator) and keep to the task's
-  lanes (task_lanes), so that they must brake rather than swerve. The speed-shaping family and
+  lanes (task_lanes), so that they must brake rather than swerve. The AM agents cost 3-5x
+  an episode of the others, so they run 6 of the 20 cells (tau {0.1, 0.5, 1.0} s x dead time
+  {0, 0.2} s, `cells:`); the acceptance cells of am-mpc are in lag-robustness-acceptance. The speed-shaping family and
   PD are longitudinal: they do not run on lane-change. PPO runs where a model was trained
   (nominal lag; models/ppo-<scenario>-seed0.zip). A PPO trained over a range of lags
   (configs/agents/ppo-dr.yaml) joins once trained:
   av-mpc train --algo ppo --config ppo-dr --scenario cut-in (and leader-braking), then add
   `{agent: ppo-dr, scenarios: [cut-in, leader-braking]}` to the agents.
   Reproduce: av-mpc evaluate --experiment lag-robustness --workers 2
-  (`--episodes 2` for a quick look: 800 episodes).
+  (5480 episodes; `--episodes 2` for a quick look: 548).
 scenarios: [cut-in, leader-braking, lane-change]
 randomized: true
 agents:
@@ -23,11 +25,11 @@ agents:
   - {agent: speed-shaping-mpc, label: speed-shaping-mpc identified, config: {actuator: {model: identified}},
      scenarios: [cut-in, leader-braking]}
   - {agent: am-mpc, label: am-mpc nominal, config: {actuator: {model: first_order}, task: {corridor: task_lanes}},
-     env: {action: {mode: velocity}}}
+     env: {action: {mode: velocity}}, cells: &am_cells {env.ego.actuator.tau_s: [0.1, 0.5, 1.0], env.ego.actuator.dead_time_s: [0.0, 0.2]}}
   - {agent: am-mpc, label: am-mpc identified, config: {task: {corridor: task_lanes}},
-     env: {action: {mode: velocity}}}
+     env: {action: {mode: velocity}}, cells: *am_cells}
   - {agent: joint-mpc, label: joint-mpc identified, config: {task: {corridor: task_lanes}},
-     env: {action: {mode: velocity}}}
+     env: {action: {mode: velocity}}, cells: *am_cells}
   - idm
   - {agent: pd, scenarios: [cut-in, leader-braking]}
   - {agent: ppo, scenarios: [cut-in, leader-braking]}
