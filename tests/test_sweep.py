@@ -122,7 +122,7 @@ def test_agent_env_overrides_only_that_agents_episodes(tmp_path: Path, capsys) -
     assert "env of agent idm" in err and "'warp' is not allowed" in err and "\n" not in err
 
 
-@pytest.mark.parametrize(("name", "n_tasks"), [("lag-robustness", 5480), ("lag-robustness-acceptance", 640), ("ood-scenarios", 3120)])
+@pytest.mark.parametrize(("name", "n_tasks"), [("lag-robustness", 6280), ("lag-robustness-acceptance", 640), ("ood-scenarios", 3480)])
 def test_shipped_sweep_experiments_expand_and_validate(name: str, n_tasks: int) -> None:
     from agents.evaluation.sweep import validate_tasks
 

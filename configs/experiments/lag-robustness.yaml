@@ -9,15 +9,15 @@ description: >
   (acceleration commands through the lag); the AM agents command speeds (velocity mode: the
   lag acts on the speed, the AM paper's setting, as in am-actuator) and keep to the task's
   lanes (task_lanes), so that they must brake rather than swerve. The AM agents cost 3-5x
-  an episode of the others, so they run 6 of the 20 cells (tau {0.1, 0.5, 1.0} s x dead time
-  {0, 0.2} s, `cells:`); the acceptance cells of am-mpc are in lag-robustness-acceptance. The speed-shaping family and
-  PD are longitudinal: they do not run on lane-change. PPO runs where a model was trained
-  (nominal lag; models/ppo-<scenario>-seed0.zip). A PPO trained over a range of lags
-  (configs/agents/ppo-dr.yaml) joins once trained:
-  av-mpc train --algo ppo --config ppo-dr --scenario cut-in (and leader-braking), then add
-  `{agent: ppo-dr, scenarios: [cut-in, leader-braking]}` to the agents.
+  an episode of the others, so they run 6 of the 20 cells (tau {0.1, 0.5, 1.0} s x dead
+  time {0, 0.2} s, `cells:`); am-mpc's acceptance cells are in lag-robustness-acceptance.
+  The speed-shaping family and PD are longitudinal: they do not run on lane-change. PPO and
+  PPO-DR run where a model was trained (models/<name>-<scenario>-seed0.zip): `ppo` at the
+  nominal lag, `ppo-dr` with tau and the dead time drawn per training episode over the
+  grid's ranges (configs/agents/ppo-dr.yaml;
+  av-mpc train --algo ppo --config ppo-dr --scenario cut-in).
   Reproduce: av-mpc evaluate --experiment lag-robustness --workers 2
-  (5480 episodes; `--episodes 2` for a quick look: 548).
+  (6280 episodes; `--episodes 2` for a quick look: 628).
 scenarios: [cut-in, leader-braking, lane-change]
 randomized: true
 agents:
@@ -33,6 +33,7 @@ agents:
   - idm
   - {agent: pd, scenarios: [cut-in, leader-braking]}
   - {agent: ppo, scenarios: [cut-in, leader-braking]}
+  - {agent: ppo-dr, scenarios: [cut-in, leader-braking]}
 episodes: 20
 seed: 100
 sweep:

@@ -7,7 +7,8 @@ description: >
   value per axis is the reference. Ranges of the randomized variants
   (configs/scenarios/*.yaml): cut-in lane-change time 10.6..11.6 s, cutter deceleration
   -1.6..-1.35 m/s^2; leader deceleration -6..-4 m/s^2, leader start 30..45 m ahead; rear car
-  speed 22..28 m/s. Seeds 100..119 in every cell.
+  speed 22..28 m/s. ppo-dr was trained over tau 0.1..1.0 s and dead time 0..0.3 s at the
+  in-range scenario parameters. Seeds 100..119 in every cell (3480 episodes).
   Reproduce: av-mpc evaluate --experiment ood-scenarios --workers 2
 scenarios: [cut-in, leader-braking, rear-approach]
 randomized: true
@@ -24,6 +25,7 @@ agents:
   - idm
   - {agent: pd, scenarios: [cut-in, leader-braking]}
   - {agent: ppo, scenarios: [cut-in, leader-braking]}
+  - {agent: ppo-dr, scenarios: [cut-in, leader-braking]}
 episodes: 20
 seed: 100
 scenario_sweeps:
