@@ -10,7 +10,7 @@ expected to match exactly.
 
     python benchmarks/backend_closed_loop.py                      # speed-shaping, 50 seeds x 3
     python benchmarks/backend_closed_loop.py --agent am-mpc --experiment am-actuator \\
-        --scenario lane-change leader-braking --episodes 10 --workers 2
+        --scenario lane-change leader-braking --episodes 10 --config '{"slack_structure": "per_family"}'
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ import numpy as np
 
 from agents.evaluation.api import run_experiment
 from agents.evaluation.experiment import AgentSpec, load_experiment, with_overrides
+from av_mpc_env.config import deep_merge
 
 #: Where each agent family names its QP backend (config key path).
 BACKEND_KEYS = {
@@ -97,20 +98,23 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0, help="first seed")
     parser.add_argument("--candidate", default="dense+clarabel", help="backend chain checked against clarabel")
     parser.add_argument("--tol", type=float, default=0.02, help="relative tolerance of the metric means")
+    parser.add_argument("--config", type=json.loads, default={},
+                        help="agent config overrides for both runs (JSON), e.g. the AM slack structure")
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--out", type=Path, default=None, help="write the episodes of both as CSV")
     args = parser.parse_args()
     exp = with_overrides(load_experiment(args.experiment), scenarios=args.scenario, episodes=args.episodes,
                          seed=args.seed, randomized=True)
-    agents = tuple(AgentSpec(agent=args.agent, label=label, config=backend_config(args.agent, backend))
+    agents = tuple(AgentSpec(agent=args.agent, label=label,
+                             config=deep_merge(args.config, backend_config(args.agent, backend)))
                    for label, backend in (("clarabel", "clarabel"), (args.candidate, args.candidate)))
     exp = replace(exp, agents=agents, reference="clarabel")
     t0 = time.perf_counter()
     df = run_experiment(exp, executor="process" if args.workers > 1 else "sequential", workers=args.workers)
     wall = time.perf_counter() - t0
     ok, lines = compare(df, "clarabel", args.candidate, args.tol)
-    print(f"{args.agent}: Clarabel vs {args.candidate}, {args.episodes} seeds per scenario from {args.seed} "
-          f"(randomized), {len(df)} episodes in {wall:.0f} s")
+    print(f"{args.agent} {json.dumps(args.config) if args.config else ''}: Clarabel vs {args.candidate}, "
+          f"{args.episodes} seeds per scenario from {args.seed} (randomized), {len(df)} episodes in {wall:.0f} s")
     print("\n".join(lines))
     steps = {lab: df[df["agent"] == lab]["step_time_ms_mean"].mean() for lab in ("clarabel", args.candidate)}
     print(f"\nmean step time: Clarabel {steps['clarabel']:.2f} ms, {args.candidate} {steps[args.candidate]:.2f} ms "
