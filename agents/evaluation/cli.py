@@ -21,6 +21,7 @@ from agents.evaluation.experiment import (
     Experiment,
     known_experiments,
     load_experiment,
+    select_agents,
     with_overrides,
 )
 from agents.evaluation.interrupts import EXIT_INTERRUPTED, stop_on_signals
@@ -70,6 +71,11 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--agent", action="append", metavar="A", help="replace the experiment's agents (repeatable)")
     ev.add_argument("--episodes", type=int, metavar="N", help="number of seeds per scenario and agent")
     ev.add_argument("--seed", type=int, metavar="K", help="first seed (seeds K .. K+N-1)")
+    ev.add_argument("--only-agent", action="append", metavar="A",
+                    help="run only this agent of the experiment (a label, or an RL entry's training-seed group "
+                         "such as ppo; repeatable), with its settings from the experiment file. DIR still holds "
+                         "the whole experiment: run the other agents later with the same --out and --resume "
+                         "(the report says INCOMPLETE until all have run)")
     ev.add_argument("--reference", metavar="A",
                     help="agent (label) the paired differences in the report are taken against "
                          "(default: the reference in the experiment file, else its first agent)")
@@ -164,8 +170,10 @@ def resolve_experiment(args: argparse.Namespace) -> Experiment:
                           getattr(args, "reference", None))
 
 
-def resolved_configs(exp: Experiment) -> dict[str, dict[str, Any]]:
-    """Every scenario and agent config of the run, validated now rather than mid-run."""
+def resolved_configs(exp: Experiment, run: tuple[str, ...] | None = None) -> dict[str, dict[str, Any]]:
+    """Every scenario and agent config of the run, validated now rather than mid-run; the RL
+    models of the agents in ``run`` (labels; default all) must exist, else FileNotFoundError
+    with the commands that make every missing one."""
     from av_mpc_env import load_scenario_config  # noqa: PLC0415
 
     configs: dict[str, dict[str, Any]] = {}
@@ -177,7 +185,7 @@ def resolved_configs(exp: Experiment) -> dict[str, dict[str, Any]]:
         agent = make_agent(a.agent, a.config)  # unknown agent, bad config or missing rl:PATH fail here
         model_path = getattr(agent, "model_path", None)  # ppo / sac: one model per scenario
         train_command = getattr(agent, "train_command", None)
-        if callable(model_path) and callable(train_command):
+        if callable(model_path) and callable(train_command) and (run is None or a.name in run):
             for s in exp.scenarios:
                 if a.runs_on(s):
                     try:
@@ -190,7 +198,7 @@ def resolved_configs(exp: Experiment) -> dict[str, dict[str, Any]]:
         commands = list(dict.fromkeys(missing))
         raise FileNotFoundError(
             f"{len(commands)} trained RL model(s) of this run are missing (no episode was run); make them with:\n  "
-            + " && ".join(commands) + "\nthen run the same `av-mpc evaluate` command again"
+            + " && \\\n  ".join(commands) + "\nthen run the same `av-mpc evaluate` command again"
         )
     return configs
 
@@ -228,12 +236,14 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         raise ConfigError(f"experiment {exp.name!r} has no agents; add --agent A")
     executor, workers, ray_options = _executor_of(args)
     out = args.out or Path("results") / f"{exp.name}-{time.strftime('%Y%m%d-%H%M%S')}"
-    tasks = tasks_of(exp, all_traces=args.all_traces)
+    run = select_agents(exp, args.only_agent)
+    all_tasks = tasks_of(exp, all_traces=args.all_traces)  # the folder's rows: the whole experiment
+    tasks = [t for t in all_tasks if t.agent.name in run]
     if args.video:
         tasks = with_videos(tasks, exp, out)
     validate_tasks(tasks)  # every sweep cell's config, before any file or episode
     res = ResultsDir(out, sweep_columns(exp))
-    res.start(to_dict(exp), resolved_configs(exp), resume=args.resume)
+    res.start(to_dict(exp), resolved_configs(exp, run), resume=args.resume)
     if exp.episodes > 1 and not args.quiet:
         for s in exp.scenarios:
             if len(exp.seeds_for(s)) == 1:
@@ -244,6 +254,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     todo = [t for t in tasks if t.key not in done]
     if not args.quiet:
         print(episode_count(exp, len(tasks), len(tasks) - len(todo)))
+        if len(run) < len(exp.agents):
+            print(f"only {', '.join(run)}: {len(tasks)} of the experiment's {len(all_tasks)} episodes")
     errors = 0
 
     def on_error(task, exc) -> None:
@@ -267,7 +279,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
               f"the rest were cancelled.\ncomplete the run with: {resume_command(args.argv, res.path)}",
               file=sys.stderr)
         return EXIT_INTERRUPTED
-    res.finalize([t.key for t in tasks])
+    res.finalize([t.key for t in all_tasks])  # keeps the rows of agents run in other parts
     summary = write_report(res.path, figures=not args.no_figures)
     if not args.quiet:
         print(comparison_table(summary))

@@ -9,6 +9,7 @@ An experiment is a YAML file in ``configs/experiments/`` (see ``paper-cut-in.yam
       - pd
       - {agent: mpc-no-penalty, label: mpc-no-penalty-tight, config: {mpc: {a_min_mps2: -0.981}}}
       - {agent: ppo, scenarios: [cut-in]}   # only where a model was trained
+      - {agent: sac, training_seeds: [0, 1, 2]}   # one agent per training seed: sac-seed0, ...
       - {agent: am-mpc, env: {action: {mode: velocity}}}   # env overrides for this agent only
       - {agent: joint-mpc, cells: {env.ego.actuator.tau_s: [0.5]}}   # only these sweep cells
     episodes: 1                  # seeds seed .. seed + episodes - 1, the same for every agent
@@ -20,6 +21,15 @@ An experiment is a YAML file in ``configs/experiments/`` (see ``paper-cut-in.yam
       env.ego.actuator.tau_s: [0.25, 0.5, 1.0]
       agent.actuator_tau_s: [0.5]
     scenario_sweeps: {}          # per scenario: extra axes {leader-braking: {env.vehicles.0.x_m: [20.0]}}
+
+**Training seeds.** An RL agent's result depends on the seed it was trained with as much as on
+the evaluation seeds, so one model is one sample. ``training_seeds: [0, 1, 2]`` on a registered
+RL agent (one whose config has ``seed``: ``ppo``, ``sac``, ``ppo-dr``) expands the entry into
+one agent per training seed, labelled ``<label>-seed<k>`` with ``config: {seed: k}`` (the
+model ``<algo>-<scenario>-seed<k>.zip``) and ``group: <label>``; the report shows each of
+them and, per group, the mean over the training seeds with a t interval across them
+(:func:`agents.evaluation.report.training_seed_summary`). ``group`` can also be set by hand,
+e.g. to pool ``rl:PATH`` models of one algorithm.
 
 The command line can replace scenarios, agents, episodes and seed (``av-mpc evaluate --help``);
 a run whose scenarios or agents were replaced is renamed after what it runs
@@ -61,6 +71,37 @@ class AgentSpec:
     #: ``{env.ego.actuator.tau_s: [0.1, 0.5, 1.0]}`` for a slow agent on a coarser grid; a
     #: scenario that does not sweep the key runs every cell (:func:`agents.evaluation.sweep.runs_in`)
     cells: dict[str, Any] = field(default_factory=dict)
+    #: training seeds of an RL agent: the entry becomes one agent per seed (see the module doc)
+    training_seeds: tuple[int, ...] = spec((), lo=0)
+    #: the label of the entry this agent was expanded from (or a hand-set pooling group): the
+    #: report's across-training-seed table pools the agents of a group
+    group: str | None = None
+
+    def validate(self, where: str) -> None:
+        if not self.training_seeds:
+            return
+        where = f"{where}.training_seeds"
+        if len(set(self.training_seeds)) != len(self.training_seeds):
+            raise ConfigError(f"{where}: seeds must be unique, got {list(self.training_seeds)}")
+        if self.group is not None:
+            raise ConfigError(f"{where}: give training_seeds or group, not both (expanded agents get "
+                              f"group {self.name!r})")
+        if "seed" in self.config:
+            raise ConfigError(f"{where}: config.seed {self.config['seed']!r} conflicts with training_seeds; "
+                              "remove one")
+        from agents.base import load_agent_config  # noqa: PLC0415 (agents import this module)
+
+        if self.agent.startswith("rl:") or "seed" not in load_agent_config(self.agent):
+            raise ConfigError(f"{where}: {self.agent!r} has no training seed to choose; training_seeds needs a "
+                              "registered RL agent whose config has `seed` (ppo, sac, ppo-dr)")
+
+    def expanded(self) -> tuple[AgentSpec, ...]:
+        """One agent per training seed (``<label>-seed<k>``, ``config.seed = k``, ``group =
+        <label>``); the agent itself without ``training_seeds``."""
+        if not self.training_seeds:
+            return (self,)
+        return tuple(replace(self, label=f"{self.name}-seed{k}", config={**self.config, "seed": k},
+                             training_seeds=(), group=self.name) for k in self.training_seeds)
 
     def runs_on(self, scenario: str) -> bool:
         return not self.scenarios or scenario in self.scenarios
@@ -89,6 +130,22 @@ class Experiment:
     scenario_files: dict[str, str] = field(default_factory=dict)  # scenario name -> its YAML file
     reference: str | None = spec(None, doc="agent label of the paired comparisons; default: the first agent")
 
+    def __post_init__(self) -> None:
+        # an entry with training_seeds is stored as its per-seed agents (idempotent), so
+        # tasks, configs, labels and the saved experiment.yaml all see plain agents
+        agents = tuple(e for a in self.agents for e in a.expanded())
+        if agents != self.agents:
+            object.__setattr__(self, "agents", agents)
+
+    @property
+    def groups(self) -> dict[str, tuple[str, ...]]:
+        """{group: labels of its agents} (training seeds of one RL agent, in agent order)."""
+        out: dict[str, tuple[str, ...]] = {}
+        for a in self.agents:
+            if a.group is not None:
+                out[a.group] = (*out.get(a.group, ()), a.name)
+        return out
+
     def validate(self, where: str) -> None:
         for name, path in self.scenario_files.items():
             try:  # e.g. a resumed run in a new process: register the files again
@@ -105,6 +162,9 @@ class Experiment:
         labels = [a.name for a in self.agents]
         if len(set(labels)) != len(labels):
             raise ConfigError(f"{where}.agents: labels must be unique, got {labels}")
+        clash = sorted(set(self.groups) & set(labels))
+        if clash:
+            raise ConfigError(f"{where}.agents: group {clash[0]!r} is also an agent label; rename one")
         files: dict[str, str] = {}
         for label in labels:  # config/agent-<label>.yaml and traces/<scenario>/<label>/
             other = files.setdefault(safe_name(label), label)
@@ -270,6 +330,23 @@ def with_overrides(
         for key, flag in (("episodes", "--episodes"), ("seed", "--seed"), ("scenarios", "--scenario"), ("agents", "--agent")):
             message = message.replace(f"command line.{key}", flag)
         raise ConfigError(message) from None
+
+
+def select_agents(exp: Experiment, names: list[str] | None) -> tuple[str, ...]:
+    """The labels of the agents ``names`` picks (``--only-agent``): agent labels, or groups
+    (``ppo`` = every training seed of the ppo entry); all agents when ``names`` is empty.
+    ConfigError naming the unknown name and the choices."""
+    labels = tuple(a.name for a in exp.agents)
+    if not names:
+        return labels
+    groups = exp.groups
+    chosen: list[str] = []
+    for name in names:
+        if name not in labels and name not in groups:
+            raise ConfigError(f"--only-agent: {name!r} is not an agent of experiment {exp.name!r}; agents: "
+                              f"{', '.join(labels)}" + (f"; groups: {', '.join(groups)}" if groups else ""))
+        chosen += groups.get(name, (name,))
+    return tuple(a for a in labels if a in chosen)
 
 
 def _run_name(exp: Experiment) -> str:

@@ -7,9 +7,12 @@
   Wilson 95 % interval. Under ``paired``: per scenario, every agent's per-seed difference
   to the reference agent (agent minus reference, on the seeds both ran: a paired comparison)
   for the :data:`PAIRED_METRICS`, with the mean, its t interval (null for a single pair) and n.
+  Under ``training_seeds``: per scenario and group of agents (an RL agent's training seeds,
+  ``training_seeds:`` in the experiment), :func:`training_seed_summary`.
 * ``report.md`` - the comparison table (collision rate, min front gap mean and p5,
   accel_dev_rms, rms_jerk, mean speed, compute time per step, fallbacks, emergency brakes),
-  the paired differences to the reference agent, and a table of the means of every metric.
+  the paired differences to the reference agent, the across-training-seed table of RL agents,
+  and a table of the means of every metric.
 * ``figures/`` - per scenario and plotted seed, every agent (:mod:`agents.evaluation.figures`):
   x / v / a / jerk (and y with the lanes when an agent changes lane), a top-down x-y path for
   lateral scenarios.
@@ -147,6 +150,77 @@ def paired_table(paired: dict[str, dict[str, dict[str, Any]]], reference: str) -
     return "\n".join(lines)
 
 
+#: Metrics of the across-training-seed table (``collision``: the per-seed collision rate).
+ACROSS_SEED_METRICS = ("collision", "min_front_gap_m", "accel_dev_rms", "rms_jerk", "mean_speed_mps", "return")
+
+
+def training_seed_summary(
+    rows: list[dict[str, Any]], groups: dict[str, list[str]], metrics: tuple[str, ...] = ACROSS_SEED_METRICS
+) -> dict[str, dict[str, dict[str, Any]]]:
+    """{scenario: {group: {"agents", "n", metric: {mean, ci95, ci95_low, ci95_high, per_seed}}}}.
+
+    One trained model is one sample of its algorithm: the env seeds measure that model, not
+    the training. So per scenario and group (the agents of one RL entry's training seeds),
+    each member's mean over its episodes is one value (``per_seed``, in member order; for
+    ``collision`` its collision rate), and the group's mean is the mean of those n values
+    with the Student-t 95 % interval t(0.975, n - 1) s / sqrt(n) across them (null at n = 1;
+    n = 3 training seeds: t = 4.30). Members that did not run on a scenario are left out
+    (n counts those that did). The collision-rate interval is clipped to [0, 1].
+    """
+    out: dict[str, dict[str, dict[str, Any]]] = {}
+    for scenario in dict.fromkeys(r["scenario"] for r in rows):
+        for group, labels in groups.items():
+            members = [(a, [r for r in rows if r["scenario"] == scenario and r["agent"] == a]) for a in labels]
+            members = [(a, rs) for a, rs in members if rs]
+            if not members:
+                continue
+            stats: dict[str, Any] = {"agents": [a for a, _ in members], "n": len(members)}
+            for m in metrics:
+                if m not in members[0][1][0]:
+                    continue  # a column missing from an older episodes.csv
+                x = np.array([np.mean([r[m] for r in rs]) for _, rs in members], dtype=float)
+                h = t_half_width(x) if x.size > 1 else None
+                lo, hi = (None, None) if h is None else (float(x.mean() - h), float(x.mean() + h))
+                if m == "collision" and h is not None:
+                    lo, hi = max(0.0, lo), min(1.0, hi)
+                stats[m] = {"mean": float(x.mean()), "ci95": h, "ci95_low": lo, "ci95_high": hi,
+                            "per_seed": [float(v) for v in x]}
+            out.setdefault(scenario, {})[group] = stats
+    return out
+
+
+def training_seed_table(across: dict[str, dict[str, dict[str, Any]]]) -> str:
+    """Markdown: per group, the mean over training seeds [95 % t interval] and the per-seed values."""
+    cols = [m for m in ACROSS_SEED_METRICS if any(m in g for by in across.values() for g in by.values())]
+    names = {"collision": "collision rate"}
+    head = ("| scenario | agent | training seeds | " + " | ".join(f"{names.get(m, m)} [95% CI]" for m in cols)
+            + " | collision rate per seed |")
+    lines = [head, "|" + "---|" * (len(cols) + 4)]
+    for scenario, by_group in across.items():
+        for group, g in by_group.items():
+            cells = []
+            for m in cols:
+                d = g.get(m)
+                if d is None:
+                    cells.append("-")
+                else:
+                    digits = 3 if m in ("collision", "accel_dev_rms", "rms_jerk") else 2
+                    ci = "n/a" if d["ci95"] is None else f"{d['ci95_low']:.{digits}f}, {d['ci95_high']:.{digits}f}"
+                    cells.append(f"{d['mean']:.{digits}f} [{ci}]")
+            per_seed = " / ".join(f"{v:.2f}" for v in g["collision"]["per_seed"]) if "collision" in g else "-"
+            lines.append(f"| {scenario} | {group} | {g['n']} | " + " | ".join(cells) + f" | {per_seed} |")
+    return "\n".join(lines)
+
+
+def experiment_groups(experiment: dict[str, Any]) -> dict[str, list[str]]:
+    """{group: agent labels} of a saved experiment (``experiment.yaml``), in agent order."""
+    out: dict[str, list[str]] = {}
+    for a in experiment.get("agents") or []:
+        if isinstance(a, dict) and a.get("group"):
+            out.setdefault(str(a["group"]), []).append(str(a.get("label") or a["agent"]))
+    return out
+
+
 def reference_agent(experiment: dict[str, Any], rows: list[dict[str, Any]]) -> str:
     """The experiment's ``reference`` agent label, else its first agent (as in the rows)."""
     ref = experiment.get("reference")
@@ -241,10 +315,11 @@ def write_report(path: str | Path, figures: bool = True) -> dict[str, Any]:
     summary = summarize(rows)
     reference = reference_agent(experiment, rows)
     paired = paired_differences(rows, reference)
+    across = training_seed_summary(rows, experiment_groups(experiment))
     errors = res.final_errors()  # episodes without a row: a failure that a resume completed is not one
     (res.path / "summary.json").write_text(
         json.dumps({"experiment": experiment, "episodes": len(rows), "errors": len(errors), "groups": summary,
-                    "reference": reference, "paired": paired}, indent=2),
+                    "reference": reference, "paired": paired, "training_seeds": across}, indent=2),
         encoding="utf-8",
     )
     figure_files = make_figures(res, experiment, summary) if figures else []
@@ -258,6 +333,7 @@ def write_report(path: str | Path, figures: bool = True) -> dict[str, Any]:
           f"Per seed, agent minus {reference} on the same seeds; mean and 95 % t interval. "
           "An interval that excludes 0 is a difference the seeds support.", "",
           paired_table(paired, reference) if any(paired.values()) else f"(no other agent ran where {reference} ran)", "",
+          *(_across_section(across) if across else []),
           "## All metrics (means)", "", metrics_table(summary), ""]
     sweep_md, sweep_files = write_sweep_outputs(res, rows, figures)  # a sweep's cells (sweep_figures.py)
     md += sweep_md
@@ -265,6 +341,15 @@ def write_report(path: str | Path, figures: bool = True) -> dict[str, Any]:
     md += ["", *video_links(res.path)]
     (res.path / "report.md").write_text("\n".join(md) + "\n", encoding="utf-8")
     return summary
+
+
+def _across_section(across: dict[str, dict[str, dict[str, Any]]]) -> list[str]:
+    return ["## Across training seeds", "",
+            "One trained model is one sample of its algorithm. Per agent, each training seed's mean over "
+            "its episodes is one value; the table gives the mean of those values with the 95 % Student-t "
+            "interval across training seeds (n - 1 degrees of freedom; n = 3: t = 4.30), and the "
+            "per-seed collision rates. The per-seed rows are in the table above.", "",
+            training_seed_table(across), ""]
 
 
 def seeds_text(experiment: dict[str, Any], rows: list[dict[str, Any]]) -> str:

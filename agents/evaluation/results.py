@@ -19,7 +19,9 @@ temporary file that replaces the old one (``os.replace``, atomic on POSIX), appe
 header into an empty file, and :meth:`ResultsDir.repair` (run before every run or resume)
 drops a torn last row, a bad or partial header and malformed rows, keeps every complete row
 and says what it dropped. Resuming checks the saved experiment *and* every saved scenario and
-agent config against the current ones, so a changed YAML cannot mix two configs in one file.
+agent config against the current ones, so a changed YAML cannot mix two configs in one file
+(an agent without any row yet, e.g. one left for a later part of a run in parts
+``--only-agent``, takes its current config).
 """
 
 from __future__ import annotations
@@ -83,7 +85,10 @@ class ResultsDir:
                     f"{self.path} holds a different experiment; cannot --resume it with these arguments "
                     f"({_first_differences(previous, _plain(experiment))}; compare {exp_file} with the command line)"
                 )
+            ran = {r["agent"] for r in self._read_raw()}
             for name, cfg in configs.items():
+                if name.startswith("agent-") and name[len("agent-"):] not in ran:
+                    continue  # no episode of this agent yet (a run in parts): nothing to mix
                 self._check_saved_config(name, cfg)
         self.path.mkdir(parents=True, exist_ok=True)
         write_atomic(exp_file, yaml.safe_dump(experiment, sort_keys=False))
