@@ -89,7 +89,7 @@ def test_missing_rl_models_stop_the_run_before_any_episode_with_one_command(tmp_
     assert main(["evaluate", "--experiment", str(exp), "--out", str(out), "--quiet"]) == 2
     err = capsys.readouterr().err
     assert "2 trained RL model(s) of this run are missing (no episode was run)" in err
-    assert (f"av-mpc train --algo sac --scenario cut-in --seed 0 --out {models} && "
+    assert (f"av-mpc train --algo sac --scenario cut-in --seed 0 --out {models} && \\\n  "
             f"av-mpc train --algo sac --scenario leader-braking --seed 0 --out {models}") in err
     assert not (out / "episodes.csv").exists()
 

@@ -180,9 +180,11 @@ def training_seed_summary(
                     continue  # a column missing from an older episodes.csv
                 x = np.array([np.mean([r[m] for r in rs]) for _, rs in members], dtype=float)
                 h = t_half_width(x) if x.size > 1 else None
-                lo, hi = (None, None) if h is None else (float(x.mean() - h), float(x.mean() + h))
-                if m == "collision" and h is not None:
-                    lo, hi = max(0.0, lo), min(1.0, hi)
+                lo = hi = None
+                if h is not None:
+                    lo, hi = float(x.mean() - h), float(x.mean() + h)
+                    if m == "collision":  # a rate: the t interval clipped to [0, 1]
+                        lo, hi = max(0.0, lo), min(1.0, hi)
                 stats[m] = {"mean": float(x.mean()), "ci95": h, "ci95_low": lo, "ci95_high": hi,
                             "per_seed": [float(v) for v in x]}
             out.setdefault(scenario, {})[group] = stats
