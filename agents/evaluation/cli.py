@@ -40,7 +40,7 @@ compute time per step, solver failures, fallbacks, emergency brakes), DIR/traces
 DIR/report.md, DIR/figures/ (and DIR/videos/ with --video). Rows are written as episodes finish: an interrupted run
 keeps them, and "av-mpc evaluate --out DIR --resume" (same arguments) completes it.
 
-RL agents over training seeds: an experiment entry {agent: ppo, training_seeds: [0, 1, 2]}
+RL agents over training seeds: an experiment entry {{agent: ppo, training_seeds: [0, 1, 2]}}
 runs ppo-seed0, ppo-seed1, ppo-seed2 (models ppo-<scenario>-seed<k>.zip); report.md and
 summary.json add their mean with a 95 % t interval across the training seeds (n = 3).
 A run in parts: --only-agent A runs A's episodes into DIR; the other agents later with the
