@@ -11,7 +11,7 @@ import yaml
 from scipy.stats import t as student_t
 
 from agents.evaluation.cli import main, resolved_configs
-from agents.evaluation.experiment import Experiment, load_experiment, select_agents
+from agents.evaluation.experiment import Experiment, load_experiment, select_agents, select_scenarios
 from agents.evaluation.report import training_seed_summary
 from agents.evaluation.runner import tasks_of
 from av_mpc_env.config import ConfigError, from_dict, to_dict
@@ -119,3 +119,17 @@ def test_a_run_in_parts_fills_one_folder_and_reports_across_seeds(tmp_path: Path
         select_agents(load_experiment(exp_file), ["nope"])
     assert main([*base, "--only-agent", "idm-a", "--resume"]) == 0  # done already: rows kept, nothing rerun
     assert len((out / "episodes.csv").read_text().splitlines()) == 1 + 4
+    with pytest.raises(ConfigError, match="'cut-in' is not a scenario of experiment 'parts'"):
+        select_scenarios(load_experiment(exp_file), ["cut-in"])
+    assert select_scenarios(load_experiment(exp_file), None) == ("leader-braking",)
+
+
+def test_only_scenario_runs_that_scenario_of_the_experiment(tmp_path: Path):
+    exp_file = tmp_path / "two.yaml"
+    exp_file.write_text(yaml.safe_dump({"name": "two", "scenarios": ["leader-braking", "stop-line"], "agents": ["idm"]}))
+    out = tmp_path / "run"
+    assert main(["evaluate", "--experiment", str(exp_file), "--out", str(out), "--no-figures", "--quiet",
+                 "--only-scenario", "stop-line"]) == 0
+    rows = (out / "episodes.csv").read_text().splitlines()[1:]
+    assert len(rows) == 1 and rows[0].startswith("stop-line,idm,")
+    assert "INCOMPLETE: 1 of 2 episodes done" in (out / "report.md").read_text()

@@ -22,6 +22,7 @@ from agents.evaluation.experiment import (
     known_experiments,
     load_experiment,
     select_agents,
+    select_scenarios,
     with_overrides,
 )
 from agents.evaluation.interrupts import EXIT_INTERRUPTED, stop_on_signals
@@ -43,8 +44,8 @@ keeps them, and "av-mpc evaluate --out DIR --resume" (same arguments) completes 
 RL agents over training seeds: an experiment entry {{agent: ppo, training_seeds: [0, 1, 2]}}
 runs ppo-seed0, ppo-seed1, ppo-seed2 (models ppo-<scenario>-seed<k>.zip); report.md and
 summary.json add their mean with a 95 % t interval across the training seeds (n = 3).
-A run in parts: --only-agent A runs A's episodes into DIR; the other agents later with the
-same arguments, their own --only-agent and --resume.
+A run in parts: --only-agent A (--only-scenario S) runs A's episodes (on S) into DIR; the
+rest later with the same arguments, their own --only-agent/--only-scenario and --resume.
 """
 
 
@@ -82,6 +83,9 @@ def build_parser() -> argparse.ArgumentParser:
                          "such as ppo; repeatable), with its settings from the experiment file. DIR still holds "
                          "the whole experiment: run the other agents later with the same --out and --resume "
                          "(the report says INCOMPLETE until all have run)")
+    ev.add_argument("--only-scenario", action="append", metavar="S",
+                    help="run only this scenario of the experiment (repeatable); a part of the run as with "
+                         "--only-agent (the two combine)")
     ev.add_argument("--reference", metavar="A",
                     help="agent (label) the paired differences in the report are taken against "
                          "(default: the reference in the experiment file, else its first agent)")
@@ -176,10 +180,11 @@ def resolve_experiment(args: argparse.Namespace) -> Experiment:
                           getattr(args, "reference", None))
 
 
-def resolved_configs(exp: Experiment, run: tuple[str, ...] | None = None) -> dict[str, dict[str, Any]]:
+def resolved_configs(exp: Experiment, run: tuple[str, ...] | None = None,
+                     scenarios: tuple[str, ...] | None = None) -> dict[str, dict[str, Any]]:
     """Every scenario and agent config of the run, validated now rather than mid-run; the RL
-    models of the agents in ``run`` (labels; default all) must exist, else FileNotFoundError
-    with the commands that make every missing one."""
+    models of the agents in ``run`` (labels; default all) on ``scenarios`` (default all) must
+    exist, else FileNotFoundError with the commands that make every missing one."""
     from av_mpc_env import load_scenario_config  # noqa: PLC0415
 
     configs: dict[str, dict[str, Any]] = {}
@@ -193,7 +198,7 @@ def resolved_configs(exp: Experiment, run: tuple[str, ...] | None = None) -> dic
         train_command = getattr(agent, "train_command", None)
         if callable(model_path) and callable(train_command) and (run is None or a.name in run):
             for s in exp.scenarios:
-                if a.runs_on(s):
+                if a.runs_on(s) and (scenarios is None or s in scenarios):
                     try:
                         model_path(s)
                     except FileNotFoundError:
@@ -242,14 +247,14 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         raise ConfigError(f"experiment {exp.name!r} has no agents; add --agent A")
     executor, workers, ray_options = _executor_of(args)
     out = args.out or Path("results") / f"{exp.name}-{time.strftime('%Y%m%d-%H%M%S')}"
-    run = select_agents(exp, args.only_agent)
+    run, run_scenarios = select_agents(exp, args.only_agent), select_scenarios(exp, args.only_scenario)
     all_tasks = tasks_of(exp, all_traces=args.all_traces)  # the folder's rows: the whole experiment
-    tasks = [t for t in all_tasks if t.agent.name in run]
+    tasks = [t for t in all_tasks if t.agent.name in run and t.scenario in run_scenarios]
     if args.video:
         tasks = with_videos(tasks, exp, out)
     validate_tasks(tasks)  # every sweep cell's config, before any file or episode
     res = ResultsDir(out, sweep_columns(exp))
-    res.start(to_dict(exp), resolved_configs(exp, run), resume=args.resume)
+    res.start(to_dict(exp), resolved_configs(exp, run, run_scenarios), resume=args.resume)
     if exp.episodes > 1 and not args.quiet:
         for s in exp.scenarios:
             if len(exp.seeds_for(s)) == 1:
@@ -260,8 +265,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     todo = [t for t in tasks if t.key not in done]
     if not args.quiet:
         print(episode_count(exp, len(tasks), len(tasks) - len(todo)))
-        if len(run) < len(exp.agents):
-            print(f"only {', '.join(run)}: {len(tasks)} of the experiment's {len(all_tasks)} episodes")
+        if len(tasks) < len(all_tasks):
+            print(f"only {', '.join(run)} on {', '.join(run_scenarios)}: {len(tasks)} of the experiment's "
+                  f"{len(all_tasks)} episodes")
     errors = 0
 
     def on_error(task, exc) -> None:

@@ -349,6 +349,15 @@ def select_agents(exp: Experiment, names: list[str] | None) -> tuple[str, ...]:
     return tuple(a for a in labels if a in chosen)
 
 
+def select_scenarios(exp: Experiment, names: list[str] | None) -> tuple[str, ...]:
+    """The scenarios ``names`` picks (``--only-scenario``), in experiment order; all when empty."""
+    for name in names or ():
+        if name not in exp.scenarios:
+            raise ConfigError(f"--only-scenario: {name!r} is not a scenario of experiment {exp.name!r}; "
+                              f"scenarios: {', '.join(exp.scenarios)}")
+    return tuple(s for s in exp.scenarios if not names or s in names)
+
+
 def _run_name(exp: Experiment) -> str:
     """``cut-in_speed-shaping-mpc``, ``cut-in+stop-line_pd+idm``; more than 3 agents: ``..._5-agents``."""
     names = [a.name for a in exp.agents]
