@@ -53,6 +53,20 @@ def t_half_width(values: np.ndarray, level: float = 0.95) -> float:
     return float(t.ppf(0.5 + level / 2.0, n - 1) * values.std(ddof=1) / math.sqrt(n))
 
 
+def mean_interval(values: np.ndarray, bounds: tuple[float, float] | None = None) -> dict[str, Any]:
+    """{mean, ci95, ci95_low, ci95_high} of ``values`` with the Student-t 95 % interval; the
+    interval fields are None for a single value (no interval exists), the ends clipped to
+    ``bounds`` if given (e.g. (0, 1) for a rate)."""
+    mean = float(values.mean())
+    if values.size < 2:
+        return {"mean": mean, "ci95": None, "ci95_low": None, "ci95_high": None}
+    h = t_half_width(values)
+    lo, hi = mean - h, mean + h
+    if bounds is not None:
+        lo, hi = max(bounds[0], lo), min(bounds[1], hi)
+    return {"mean": mean, "ci95": h, "ci95_low": float(lo), "ci95_high": float(hi)}
+
+
 def describe(values: list[float]) -> dict[str, float]:
     x = np.asarray(values, dtype=float)
     n = x.size
@@ -121,10 +135,7 @@ def paired_differences(
                 if m not in pairs[0][0] or m not in pairs[0][1]:
                     continue
                 d = np.array([a[m] - r[m] for a, r in pairs], dtype=float)
-                h = t_half_width(d) if d.size > 1 else None  # one pair: no interval
-                diffs[m] = {"n": int(d.size), "mean": float(d.mean()), "ci95": h,
-                            "ci95_low": None if h is None else float(d.mean() - h),
-                            "ci95_high": None if h is None else float(d.mean() + h)}
+                diffs[m] = {"n": int(d.size), **mean_interval(d)}  # one pair: no interval
             out[scenario][agent] = diffs
     return out
 
@@ -179,14 +190,8 @@ def training_seed_summary(
                 if m not in members[0][1][0]:
                     continue  # a column missing from an older episodes.csv
                 x = np.array([np.mean([r[m] for r in rs]) for _, rs in members], dtype=float)
-                h = t_half_width(x) if x.size > 1 else None
-                lo = hi = None
-                if h is not None:
-                    lo, hi = float(x.mean() - h), float(x.mean() + h)
-                    if m == "collision":  # a rate: the t interval clipped to [0, 1]
-                        lo, hi = max(0.0, lo), min(1.0, hi)
-                stats[m] = {"mean": float(x.mean()), "ci95": h, "ci95_low": lo, "ci95_high": hi,
-                            "per_seed": [float(v) for v in x]}
+                rate_bounds = (0.0, 1.0) if m == "collision" else None  # a rate: the interval clipped to [0, 1]
+                stats[m] = {**mean_interval(x, rate_bounds), "per_seed": [float(v) for v in x]}
             out.setdefault(scenario, {})[group] = stats
     return out
 
