@@ -16,13 +16,16 @@ description: >
   nominal lag, `ppo-dr` with tau and the dead time drawn per training episode over the
   grid's ranges (configs/agents/ppo-dr.yaml;
   av-mpc train --algo ppo --config ppo-dr --scenario cut-in).
+  The speed-shaping agents solve on the dense+clarabel chain (verified against Clarabel in
+  closed loop, benchmarks/backend_closed_loop.py; about a fifth of Clarabel's step time).
   Reproduce: av-mpc evaluate --experiment lag-robustness --workers 2
   (6280 episodes; `--episodes 2` for a quick look: 628).
 scenarios: [cut-in, leader-braking, lane-change]
 randomized: true
 agents:
-  - {agent: speed-shaping-mpc, label: speed-shaping-mpc nominal, scenarios: [cut-in, leader-braking]}
-  - {agent: speed-shaping-mpc, label: speed-shaping-mpc identified, config: {actuator: {model: identified}},
+  - {agent: speed-shaping-mpc, label: speed-shaping-mpc nominal, config: {mpc: {solver: dense+clarabel}},
+     scenarios: [cut-in, leader-braking]}
+  - {agent: speed-shaping-mpc, label: speed-shaping-mpc identified, config: {actuator: {model: identified}, mpc: {solver: dense+clarabel}},
      scenarios: [cut-in, leader-braking]}
   - {agent: am-mpc, label: am-mpc nominal, config: {actuator: {model: first_order}, task: {corridor: task_lanes}},
      env: {action: {mode: velocity}}, cells: &am_cells {env.ego.actuator.tau_s: [0.1, 0.5, 1.0], env.ego.actuator.dead_time_s: [0.0, 0.2]}}

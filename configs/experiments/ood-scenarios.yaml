@@ -9,12 +9,15 @@ description: >
   -1.6..-1.35 m/s^2; leader deceleration -6..-4 m/s^2, leader start 30..45 m ahead; rear car
   speed 22..28 m/s. ppo-dr was trained over tau 0.1..1.0 s and dead time 0..0.3 s at the
   in-range scenario parameters. Seeds 100..119 in every cell (3480 episodes).
+  The speed-shaping agents solve on the dense+clarabel chain (verified against Clarabel in
+  closed loop, benchmarks/backend_closed_loop.py; about a fifth of Clarabel's step time).
   Reproduce: av-mpc evaluate --experiment ood-scenarios --workers 2
 scenarios: [cut-in, leader-braking, rear-approach]
 randomized: true
 agents:
-  - {agent: speed-shaping-mpc, label: speed-shaping-mpc nominal, scenarios: [cut-in, leader-braking]}
-  - {agent: speed-shaping-mpc, label: speed-shaping-mpc identified, config: {actuator: {model: identified}},
+  - {agent: speed-shaping-mpc, label: speed-shaping-mpc nominal, config: {mpc: {solver: dense+clarabel}},
+     scenarios: [cut-in, leader-braking]}
+  - {agent: speed-shaping-mpc, label: speed-shaping-mpc identified, config: {actuator: {model: identified}, mpc: {solver: dense+clarabel}},
      scenarios: [cut-in, leader-braking]}
   - {agent: am-mpc, label: am-mpc nominal, config: {actuator: {model: first_order}, task: {corridor: task_lanes}},
      env: {action: {mode: velocity}}}
