@@ -19,6 +19,7 @@ Supported field types: ``bool``, ``int``, ``float``, ``str``, ``tuple[float, ...
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import types
 import typing
@@ -73,8 +74,7 @@ def from_dict(cls: type[T], data: Any, where: str = "config") -> T:
         data = {}
     if not isinstance(data, dict):
         raise ConfigError(f"{where}: expected a mapping, got {type(data).__name__} {data!r}")
-    hints = typing.get_type_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    hints, fields = _schema(cls)
     unknown = sorted(set(data) - set(fields))
     if unknown:
         raise ConfigError(
@@ -96,6 +96,14 @@ def from_dict(cls: type[T], data: Any, where: str = "config") -> T:
     if callable(validate):
         validate(where)
     return obj
+
+
+@functools.cache
+def _schema(cls: type) -> tuple[dict[str, Any], dict[str, dataclasses.Field]]:
+    """The resolved type hints and init fields of a config class, computed once per class:
+    ``typing.get_type_hints`` evaluates every string annotation each call and made config
+    loading (about 0.1 s per scenario config) the largest cost of planning a sweep."""
+    return typing.get_type_hints(cls), {f.name: f for f in dataclasses.fields(cls) if f.init}
 
 
 def to_dict(obj: Any) -> Any:

@@ -127,13 +127,14 @@ def tasks_of(exp: Experiment, trace_seeds: Iterable[int] | None = None, all_trac
         agent_base = {a.name: _agent_defaults(a) for a in agents} if any(x.target == "agent" for x in axes) else {}
         for cell in sweep.cells(axes):
             cell_env = deep_merge(env, sweep.env_override(base, cell, exp.randomized)) if axes else env
+            seeds = exp.seeds_for(scenario, cell_env)  # loads the scenario config: once per cell, not per agent
             for agent in (a for a in agents if sweep.runs_in(a, cell)):
                 spec_ = sweep.agent_override(agent, agent_base.get(agent.name, {}), cell)
                 agent_env = deep_merge(cell_env, agent.env) if agent.env else cell_env
                 tasks += [
                     EpisodeTask(scenario, seed, spec_, exp.randomized, agent_env, all_traces or seed in keep,
                                 sweep.cell_values(cell), exp.scenario_entry(scenario))
-                    for seed in exp.seeds_for(scenario, cell_env)
+                    for seed in seeds
                 ]
     return tasks
 
