@@ -178,6 +178,35 @@ def test_dpp_problem_built_once_and_never_recanonicalized(monkeypatch):
     assert agent.mpc.problem is problem and agent.stats().solves == 5
 
 
+def test_instances_of_one_config_share_the_formulation_not_the_solution(monkeypatch):
+    """The runner builds an agent per episode: the second MPC of a config reuses the problem
+    and its extracted QP map (no canonicalization, no extraction) but has its own solver and
+    values, so solving one never changes what the other solves."""
+    from agents.qp.data import AffineQPData
+
+    first = SpeedShapingMPC(MPCConfig(n_steps=12))
+    extractions = {"n": 0}
+    orig_extract = AffineQPData._extract
+
+    def counting_extract(self):
+        extractions["n"] += 1
+        return orig_extract(self)
+
+    monkeypatch.setattr(AffineQPData, "_extract", counting_extract)
+    second = SpeedShapingMPC(MPCConfig(n_steps=12))
+    assert extractions["n"] == 0
+    assert second.problem is first.problem and second.qp.data is first.qp.data
+    assert second.qp.backends[0] is not first.qp.backends[0]
+    a, b = cut_in_instance(), cut_in_instance(v0=8.0, a0=0.0, gap_m=30.0)
+    sol_a, _ = solve_scene(first, a)
+    sol_b, _ = solve_scene(second, b)
+    assert not np.allclose(sol_a.u, sol_b.u, atol=1e-3)
+    ref_a = first.solve_cvxpy("clarabel")  # first's values, although second solved last
+    assert np.allclose(ref_a.u, sol_a.u, atol=2e-3)
+    third = SpeedShapingMPC(MPCConfig(n_steps=13))  # another config: its own problem
+    assert extractions["n"] == 1 and third.problem is not first.problem
+
+
 # ------------------------------------------------------------------------- fallback ---
 def test_infeasible_instance_brakes_at_full_authority():
     agent = make_no_penalty({"mpc": {"a_min_mps2": -0.981}})  # the paper's tightened limit

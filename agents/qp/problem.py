@@ -79,6 +79,8 @@ class ParametricQP:
         ``{"clarabel": {"max_iter": 50}}`` (:func:`agents.qp.backends.make_backend`).
     :param state_map: the dense backend's optional shortcut for the elimination when the
         matrices change per solve (:mod:`agents.qp.parametric`); checked once, never trusted.
+    :param data: the affine map of this same ``problem`` and ``params``, extracted earlier
+        (it is immutable; the backends and their warm starts are always new).
     """
 
     def __init__(
@@ -90,6 +92,7 @@ class ParametricQP:
         states: Sequence[cp.Variable] = (),
         settings: dict | None = None,
         state_map: StateMapFactory | None = None,
+        data: AffineQPData | None = None,
     ) -> None:
         if not chain:
             raise ValueError("the backend chain is empty")
@@ -97,7 +100,7 @@ class ParametricQP:
             if name not in BACKENDS:
                 raise ValueError(f"unknown QP backend {name!r}; choose from {BACKENDS}")
         self.problem = problem
-        self.data = AffineQPData(problem, params)
+        self.data = AffineQPData(problem, params) if data is None else data
         self.outputs = dict(outputs)
         eliminate = None
         if states:  # the states and CVXPY's auxiliary variables (defined by equality rows)

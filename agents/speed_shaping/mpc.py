@@ -28,11 +28,13 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import cvxpy as cp
 import numpy as np
 
 from agents.qp import ParametricQP, parse_chain
+from agents.qp.data import AffineQPData
 from agents.speed_shaping.config import SLACK_VARIANTS, MPCConfig
 
 
@@ -61,6 +63,12 @@ class MPCSolution:
     solve_time_s: float
 
 
+#: the CVXPY formulation (attributes) and extracted QP map of each ``(MPCConfig, slack)`` built
+#: in this process; a few configs at most in any run (oldest dropped beyond the cap)
+_FORMULATIONS: dict[tuple[MPCConfig, str], tuple[dict[str, Any], AffineQPData | None]] = {}
+_MAX_FORMULATIONS = 16
+
+
 class SpeedShapingMPC:
     """The QP of Sec. 3.3 for one slack variant; build once, call :meth:`solve` every step."""
 
@@ -70,17 +78,38 @@ class SpeedShapingMPC:
         self.cfg, self.slack = cfg, slack
         self.N, self.dt_h = cfg.n_steps, cfg.dt_h
         self.Ad, self.Bd = triple_integrator(self.dt_h)
-        self._build()
+        self._build_or_reuse()
         self.backend_name = cfg.backend
-        self._pending: tuple[np.ndarray, ...] | None = None  # values not yet set on the Parameters
+        self._values: tuple[np.ndarray, ...] | None = None  # this instance's last parameter values
         self.qp: ParametricQP | None = None
         if cfg.backend == "fast":
             outputs = {"u": self.u, "x": self.x}
             if self.s_a is not None and self.s_u is not None:
                 outputs.update(s_a=self.s_a, s_u=self.s_u)
-            self.qp = ParametricQP(self.problem, self.params, outputs, parse_chain(cfg.solver), states=[self.x])
+            data = _FORMULATIONS[(cfg, slack)][1]
+            self.qp = ParametricQP(self.problem, self.params, outputs, parse_chain(cfg.solver), states=[self.x], data=data)
+            _FORMULATIONS[(cfg, slack)] = (_FORMULATIONS[(cfg, slack)][0], self.qp.data)
 
     # -- formulation -----------------------------------------------------------------------
+    def _build_or_reuse(self) -> None:
+        """The CVXPY problem of ``(cfg, slack)``, built once per process and shared.
+
+        The runner builds one agent per episode, and extracting the QP's parameter map costs
+        about 1 s, a third of a cut-in episode. The problem, its Parameters and Variables are
+        immutable structure (this instance writes its values into the Parameters only right
+        before its own ``problem.solve``, :meth:`solve_cvxpy`), so instances of one config
+        share them; each instance keeps its own backends and warm starts.
+        """
+        key = (self.cfg, self.slack)
+        if key not in _FORMULATIONS:
+            self._build()
+            names = ("x0", "x_ref", "d_bar", "v_bar", "params", "u", "x", "s_a", "s_u", "constraints", "problem")
+            if len(_FORMULATIONS) >= _MAX_FORMULATIONS:
+                del _FORMULATIONS[next(iter(_FORMULATIONS))]
+            _FORMULATIONS[key] = ({n: getattr(self, n) for n in names}, None)
+        else:
+            self.__dict__.update(_FORMULATIONS[key][0])
+
     def _build(self) -> None:
         c, N = self.cfg, self.N
         self.x0 = cp.Parameter(3, name="x0")
@@ -125,7 +154,7 @@ class SpeedShapingMPC:
     # -- solving ---------------------------------------------------------------------------
     def set_parameters(self, x0: np.ndarray, x_ref: np.ndarray, d_bar: np.ndarray, v_bar: np.ndarray) -> None:
         """``x0`` (3,), ``x_ref`` (3, N+1), ``d_bar`` and ``v_bar`` (N,) for steps 1..N."""
-        self._pending = None
+        self._values = tuple(np.asarray(v, float) for v in (x0, x_ref, d_bar, v_bar))
         self.x0.value = np.asarray(x0, float)
         self.x_ref.value = np.asarray(x_ref, float)
         self.d_bar.value = np.asarray(d_bar, float)
@@ -143,7 +172,7 @@ class SpeedShapingMPC:
         if not all(np.all(np.isfinite(v)) for v in args):
             return MPCSolution(False, "non-finite parameters", None, None, None, None, np.inf, 0.0)
         if self.qp is not None:
-            self._pending = args
+            self._values = args
             return self._solve_fast(self.qp.pack(dict(zip(self.params, args))))
         self.set_parameters(*args)
         return self.solve_cvxpy()
@@ -158,8 +187,8 @@ class SpeedShapingMPC:
 
     def solve_cvxpy(self, solver: str | None = None) -> MPCSolution:
         """``problem.solve`` on the current parameter values (DPP cache: no re-canonicalization)."""
-        if self._pending is not None:  # the last fast solve's values
-            self.set_parameters(*self._pending)
+        if self._values is not None:  # this instance's values (the Parameters are shared, see _build_or_reuse)
+            self.set_parameters(*self._values)
         name = {"piqp": cp.PIQP}.get(solver or self.cfg.solver, cp.CLARABEL)  # dense: no CVXPY path
         t0 = time.perf_counter()
         try:
