@@ -31,6 +31,52 @@ def test_layers_are_dpp(model, layers):
         assert layer.problem.is_dcp()
 
 
+def test_layers_of_one_model_share_the_formulation_not_the_solver(monkeypatch):
+    """The runner builds an agent per episode: a second layer of the same model structure
+    reuses the CVXPY problem and its QP map (no extraction) but has its own model, solver and
+    values, and solves exactly as a layer built from scratch, whatever the first one solved.
+    Another actuator or slot count, or the cvxpy path, gets its own problem."""
+    from agents.qp.data import AffineQPData
+
+    cfg = {"actuator": {"model": "first_order", "tau_s": 0.4321}}  # a model no other test shares
+    m1, m2 = MotionModel(load_am_config(cfg)), MotionModel(load_am_config(cfg))
+    first = AngularLayer.shared(m1, 1)
+    extractions = {"n": 0}
+    orig_extract = AffineQPData._extract
+
+    def counting_extract(self):
+        extractions["n"] += 1
+        return orig_extract(self)
+
+    monkeypatch.setattr(AffineQPData, "_extract", counting_extract)
+    second = AngularLayer.shared(m2, 1)
+    assert extractions["n"] == 0
+    assert second.problem is first.problem and second.solver.data is first.solver.data
+    assert second.model is m2 and second.solver.backends[0] is not first.solver.backends[0]
+    fresh = AngularLayer(m2, 1)  # from scratch: its own problem and extraction
+    assert extractions["n"] == 1 and fresh.problem is not first.problem
+    a, b = following_instance(m1), lane_change_instance(m1)
+    for inst in (b, a):  # the first layer solves other instances in between
+        first.solve(localize(a), m1.lane_following_plan(localize(a)), 0.1)
+        local = localize(inst)
+        guess = m2.lane_following_plan(local)
+        r_shared, r_fresh = second.solve(local, guess, 0.1), fresh.solve(local, guess, 0.1)
+        assert r_shared.ok and np.array_equal(r_shared.theta_dd, r_fresh.theta_dd)
+        assert r_shared.objective == r_fresh.objective and r_shared.qp_iterations == r_fresh.qp_iterations
+    # the solvers' layers are shared the same way
+    am1, am2 = AlternatingMinimization(m1), AlternatingMinimization(m2)
+    assert am2.velocity.last.problem is am1.velocity.last.problem
+    assert am2.velocity.last.solver is not am1.velocity.last.solver
+    assert JointSCP(m2).layer.last.problem is JointSCP(m1).layer.last.problem
+    n = extractions["n"]
+    other_tau = MotionModel(load_am_config({"actuator": {"model": "first_order", "tau_s": 0.4322}}))
+    assert AngularLayer.shared(other_tau, 1).problem is not first.problem
+    assert AngularLayer.shared(m2, 2).problem is not first.problem
+    assert extractions["n"] == n + 2
+    slow = MotionModel(load_am_config({**cfg, "iteration": {"solver": "cvxpy"}}))
+    assert AngularLayer.shared(slow, 1).problem is not AngularLayer.shared(slow, 1).problem
+
+
 def test_fast_path_matches_cvxpy(model):
     slow = MotionModel(load_am_config({"actuator": {"model": "first_order"}, "iteration": {"solver": "cvxpy"}}))
     inst = lane_change_instance(model)

@@ -163,7 +163,7 @@ class JointSCP:
 
     def __init__(self, model: MotionModel) -> None:
         self.model = model
-        self.layer = ByObstacleCount(JointLayer, model)
+        self.layer = ByObstacleCount(JointLayer.shared, model)
 
     def solve(self, inst: Instance, guess: Plan) -> tuple[Plan, SolveInfo]:
         """Plan from ``guess`` (controls are re-simulated from ``inst``); plan in inst's frame."""

@@ -1,9 +1,11 @@
 """The two layers of Algorithm 1 (Babu et al., ACC 2019) as parametrized CVXPY problems.
 
-Both layers are convex QPs built ONCE per agent with ``cp.Parameter``s (DPP: ``is_dpp()`` is
-true) and re-solved for new parameter values through :class:`agents.qp.ParametricQP` (backend
+Both layers are convex QPs built ONCE with ``cp.Parameter``s (DPP: ``is_dpp()`` is true) and
+re-solved for new parameter values through :class:`agents.qp.ParametricQP` (backend
 ``iteration.backend``: Clarabel, the reference, PIQP, or the condensed dense QP with the states
-eliminated; ``iteration.solver: cvxpy`` calls ``problem.solve`` instead, for checks).
+eliminated; ``iteration.solver: cvxpy`` calls ``problem.solve`` instead, for checks). The
+agents' layers share the problem and its QP map across agents of one model in a process
+(:meth:`_Layer.shared`); each agent has its own solver.
 Coordinates are local: the instance is shifted so that the ego starts at x = 0 (keeps the
 numbers of the collision rows well scaled; see :func:`localize`).
 
@@ -51,6 +53,26 @@ from agents.qp.parametric import StateMap
 
 #: Stand-in for "no stop line" (a row that never binds, finite so the QP data stay finite) [m].
 FAR_M = 1.0e4
+
+#: The formulation of each layer built in this process, by :func:`formulation_key`: the
+#: instance attributes that make up the CVXPY problem (Parameters, Variables, constraints, the
+#: dynamics records of the state map) and its extracted QP map (:class:`AffineQPData`): up to
+#: ~6 MB each at N = 50; the cap keeps two models' worth (2 layers x 6 obstacle counts each),
+#: the oldest dropped beyond it.
+_FORMULATIONS: dict[tuple[Any, ...], tuple[dict[str, Any], AffineQPData | None]] = {}
+_MAX_FORMULATIONS = 24
+#: Instance attributes that are not part of a shared formulation (each instance its own).
+_OWN_ATTRIBUTES = frozenset({"model", "solver", "_values"})
+
+_L = TypeVar("_L", bound="_Layer")
+
+
+def formulation_key(cls: type, model: MotionModel, slots: int) -> tuple[Any, ...]:
+    """What fixes a layer's QP structure and constant coefficients: the layer class, its
+    obstacle slots, the agent config (horizon, step, limits, weights, slack structure, solver
+    settings; compared by ``repr``: every field, floats exactly) and the actuator the model
+    uses (``tau_s`` and the dead time can come from identification rather than the config)."""
+    return (cls, slots, repr(model.config), model.actuator, float(model.tau_s), model.delay_steps)
 
 
 def localize(inst: Instance) -> Instance:
@@ -228,6 +250,40 @@ class _Layer:
         # the dynamics as defined (for the dense backend's state map, :meth:`_state_map`)
         self._chains: list[_ChainUse] = []
         self._integrators: list[_Integrator] = []
+
+    @classmethod
+    def shared(cls: type[_L], model: MotionModel, slots: int | None = None) -> _L:
+        """``cls(model, slots)``, with the formulation shared by every instance of the same
+        :func:`formulation_key` in this process.
+
+        Why: the runner builds one agent per episode, and building a layer (CVXPY
+        canonicalization and the extraction of its parameter map, one CVXPY evaluation per
+        parameter entry) cost 2-3.5 s CPU of a 7-20 s episode. The problem, its Parameters and
+        Variables are immutable structure here: the fast path hands each solve its own
+        parameter values (:meth:`set`) and never writes ``.value``. Each instance keeps its own
+        model, solver backends (a new persistent Clarabel: its first problem's equilibration
+        and every warm start are the instance's own) and parameter values, so an episode is
+        the same whichever instances were built before it. ``iteration.solver: cvxpy`` is
+        never shared: ``problem.solve`` writes the Parameters and keeps solver state in the
+        problem.
+        """
+        n_slots = model.config.obstacles.max_count if slots is None else slots
+        if model.config.iteration.solver == "cvxpy":
+            return cls(model, slots)
+        key = formulation_key(cls, model, n_slots)
+        entry = _FORMULATIONS.get(key)
+        if entry is None:
+            layer = cls(model, slots)
+            if len(_FORMULATIONS) >= _MAX_FORMULATIONS:
+                del _FORMULATIONS[next(iter(_FORMULATIONS))]
+            data = layer.solver.data if isinstance(layer.solver, ParametricQP) else None
+            _FORMULATIONS[key] = ({k: v for k, v in vars(layer).items() if k not in _OWN_ATTRIBUTES}, data)
+            return layer
+        layer = cls.__new__(cls)
+        vars(layer).update(entry[0])
+        layer.model = model
+        layer._make_solver(entry[1])
+        return layer
 
     def solve(self, inst: Instance, *args: Any, **kwargs: Any) -> LayerResult:
         """Solve this layer's QP for ``inst`` (each layer takes its own further arguments)."""
@@ -412,17 +468,25 @@ class _Layer:
         dense backend eliminates them; inputs and slacks remain)."""
         self.problem = cp.Problem(cp.Minimize(objective), constraints)
         assert self.problem.is_dpp(), f"{type(self).__name__} must be DPP"
+        self._outputs, self._states = outputs, states
+        self._make_solver(None)
+
+    def _make_solver(self, data: AffineQPData | None) -> None:
+        """This instance's solver of :attr:`problem` and its (empty) parameter values;
+        ``data``: the problem's QP map if already extracted (:meth:`shared`)."""
         cfg = self.model.config.iteration
         self._values: dict[int, np.ndarray] = {}
         params = self.problem.parameters()
         if cfg.solver == "cvxpy":
             self.solver: ParametricQP | CvxpyQP = CvxpyQP(
-                self.problem, params, outputs, warm_start=True, presolve_enable=False, max_iter=cfg.max_solver_iterations
+                self.problem, params, self._outputs, warm_start=True, presolve_enable=False,
+                max_iter=cfg.max_solver_iterations,
             )
         else:
             settings = {"clarabel": clarabel_settings(cfg.max_solver_iterations)}
             self.solver = ParametricQP(
-                self.problem, params, outputs, parse_chain(cfg.backend), states, settings, state_map=self._state_map
+                self.problem, params, self._outputs, parse_chain(cfg.backend), self._states, settings,
+                state_map=self._state_map, data=data,
             )
 
 
@@ -444,7 +508,8 @@ class ByObstacleCount(Generic[LayerT]):
     """One persistent layer per number of present obstacles (``obstacles.compact_rows``).
 
     ``solve(inst, ...)`` dispatches to the layer with ``max(1, present)`` slots, built on first
-    use (CVXPY compile and Clarabel set-up, ~0.05 s), and forwards the call. With
+    use by ``build`` (e.g. :meth:`_Layer.shared`: the formulation of a model and slot count is
+    built once per process, each agent's solver is its own), and forwards the call. With
     ``compact_rows: false`` there is one layer with ``max_count`` slots, as before.
     ``last`` is the layer used by the latest solve (tests and benchmarks inspect its solver).
     """

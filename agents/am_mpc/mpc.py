@@ -71,8 +71,8 @@ class AlternatingMinimization:
 
     def __init__(self, model: MotionModel) -> None:
         self.model = model
-        self.angular = ByObstacleCount(AngularLayer, model)
-        self.velocity = ByObstacleCount(VelocityLayer, model)
+        self.angular = ByObstacleCount(AngularLayer.shared, model)
+        self.velocity = ByObstacleCount(VelocityLayer.shared, model)
 
     def solve(self, inst: Instance, guess: Plan) -> tuple[Plan, SolveInfo]:
         """Plan from ``guess`` (its controls, re-simulated from ``inst``); plan in inst's frame."""
