@@ -85,6 +85,32 @@ def test_backends_reach_the_cvxpy_optimum(chain, parametric_A, with_states):
     assert qp.stats.solves == 4 and qp.stats.failures == 0 and qp.stats.fallbacks == 0
 
 
+def test_clarabel_backend_updates_match_a_raw_solver_bit_for_bit():
+    """The backend hands Clarabel its updates as Python lists (faster to convert than arrays):
+    the same float64 values, so every solve equals a raw persistent solver updated with the
+    arrays, bit for bit (parameter-dependent A, so A is updated too)."""
+    import clarabel
+
+    prob, params, out = lag_mpc(parametric_A=True)
+    qp = ParametricQP(prob, params, out, ("clarabel",), settings={"clarabel": {"max_iter": 50}})
+    backend = qp.backends[0]
+    rng = np.random.default_rng(5)
+    raw = None
+    for _ in range(4):
+        set_random(params, rng, 12)
+        data = qp.data.at(qp.pack())
+        res = backend.solve(data)
+        if raw is None:
+            P, A = qp.data.P_pattern.copy(), qp.data.A_pattern.copy()
+            P.data, A.data = np.array(data.P_data, float), np.array(data.A_data, float)
+            raw = clarabel.DefaultSolver(P, data.q, A, data.b, backend.cones, backend.settings)
+        else:
+            raw.update(q=data.q, A=data.A_data, b=data.b)
+        ref = raw.solve()
+        assert res.ok and res.iterations == ref.iterations
+        assert np.array_equal(res.z, np.asarray(ref.x, float))
+
+
 def test_dense_backend_eliminates_the_states():
     needs("dense")
     prob, params, out = lag_mpc(N=10)

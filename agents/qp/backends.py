@@ -56,6 +56,11 @@ class BackendResult:
     retried: bool = False
 
 
+def _floats(values: np.ndarray) -> list[float]:
+    """``values`` as a list of Python floats (exact: float64 -> float)."""
+    return np.asarray(values, dtype=float).tolist()
+
+
 class ClarabelBackend:
     """Persistent Clarabel (the reference). ``settings``: attribute overrides, e.g. max_iter."""
 
@@ -93,13 +98,15 @@ class ClarabelBackend:
             if self._solver is None:
                 self._build(data)
             else:
-                kw = {"q": data.q, "b": data.b}
+                # as lists: the binding converts a list about twice as fast as an ndarray
+                # (a layer QP's update 0.55 -> 0.27 ms CPU); the same float64 values
+                kw = {"q": _floats(data.q), "b": _floats(data.b)}
                 if not self.qp.A_constant:
-                    kw["A"] = data.A_data
+                    kw["A"] = _floats(data.A_data)
                 if self._P_data is not data.P_data and (
                     self._P_data is None or not np.array_equal(self._P_data, data.P_data)
                 ):
-                    kw["P"] = data.P_data
+                    kw["P"] = _floats(data.P_data)
                     self._P_data = data.P_data
                 self._solver.update(**kw)
             sol = self._solver.solve()
