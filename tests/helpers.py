@@ -56,3 +56,18 @@ def run_agent(env: gym.Env, agent: Any, seed: int = 0) -> tuple[dict[str, Any], 
         observations.append(obs)
         if terminated or truncated:
             return info, observations
+
+
+def count_extractions(monkeypatch: Any) -> dict[str, int]:
+    """Count the QP-map extractions (:meth:`AffineQPData._extract`) from here on: ``{"n": k}``."""
+    from agents.qp.data import AffineQPData
+
+    extractions = {"n": 0}
+    orig_extract = AffineQPData._extract
+
+    def counting_extract(self: AffineQPData) -> None:
+        extractions["n"] += 1
+        orig_extract(self)
+
+    monkeypatch.setattr(AffineQPData, "_extract", counting_extract)
+    return extractions

@@ -13,6 +13,7 @@ from agents.am_mpc.layers import AngularLayer, VelocityLayer, localize
 from agents.am_mpc.model import MotionModel, collision_violation, ellipse_g, total_cost
 from agents.am_mpc.mpc import AlternatingMinimization
 from tests.am_instances import following_instance, free_road_instance, lane_change_instance
+from tests.helpers import count_extractions
 
 
 @pytest.fixture(scope="module")
@@ -36,19 +37,10 @@ def test_layers_of_one_model_share_the_formulation_not_the_solver(monkeypatch):
     reuses the CVXPY problem and its QP map (no extraction) but has its own model, solver and
     values, and solves exactly as a layer built from scratch, whatever the first one solved.
     Another actuator or slot count, or the cvxpy path, gets its own problem."""
-    from agents.qp.data import AffineQPData
-
     cfg = {"actuator": {"model": "first_order", "tau_s": 0.4321}}  # a model no other test shares
     m1, m2 = MotionModel(load_am_config(cfg)), MotionModel(load_am_config(cfg))
     first = AngularLayer.shared(m1, 1)
-    extractions = {"n": 0}
-    orig_extract = AffineQPData._extract
-
-    def counting_extract(self):
-        extractions["n"] += 1
-        return orig_extract(self)
-
-    monkeypatch.setattr(AffineQPData, "_extract", counting_extract)
+    extractions = count_extractions(monkeypatch)
     second = AngularLayer.shared(m2, 1)
     assert extractions["n"] == 0
     assert second.problem is first.problem and second.solver.data is first.solver.data

@@ -18,6 +18,7 @@ from agents.speed_shaping.config import MPCConfig, PDConfig, ReferenceConfig, Sp
 from agents.speed_shaping.mpc import SpeedShapingMPC
 from agents.speed_shaping.pd import make_pd
 from av_mpc_env.config import ConfigError, from_dict
+from tests.helpers import count_extractions
 from tests.toy_scenes import make_scene, toy_info, toy_spaces
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs" / "agents"
@@ -182,17 +183,8 @@ def test_instances_of_one_config_share_the_formulation_not_the_solution(monkeypa
     """The runner builds an agent per episode: the second MPC of a config reuses the problem
     and its extracted QP map (no canonicalization, no extraction) but has its own solver and
     values, so solving one never changes what the other solves."""
-    from agents.qp.data import AffineQPData
-
     first = SpeedShapingMPC(MPCConfig(n_steps=12))
-    extractions = {"n": 0}
-    orig_extract = AffineQPData._extract
-
-    def counting_extract(self):
-        extractions["n"] += 1
-        return orig_extract(self)
-
-    monkeypatch.setattr(AffineQPData, "_extract", counting_extract)
+    extractions = count_extractions(monkeypatch)
     second = SpeedShapingMPC(MPCConfig(n_steps=12))
     assert extractions["n"] == 0
     assert second.problem is first.problem and second.qp.data is first.qp.data

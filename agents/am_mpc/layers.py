@@ -50,6 +50,7 @@ from agents.am_mpc.model import SLACK_TERMS, Instance, LinearChain, MotionModel,
 from agents.qp import CvxpyQP, ParametricQP, QPSolution, parse_chain
 from agents.qp.data import AffineQPData
 from agents.qp.parametric import StateMap
+from agents.qp.shared import FormulationCache
 
 #: Stand-in for "no stop line" (a row that never binds, finite so the QP data stay finite) [m].
 FAR_M = 1.0e4
@@ -57,10 +58,8 @@ FAR_M = 1.0e4
 #: The formulation of each layer built in this process, by :func:`formulation_key`: the
 #: instance attributes that make up the CVXPY problem (Parameters, Variables, constraints, the
 #: dynamics records of the state map) and its extracted QP map (:class:`AffineQPData`): up to
-#: ~6 MB each at N = 50; the cap keeps two models' worth (2 layers x 6 obstacle counts each),
-#: the oldest dropped beyond it.
-_FORMULATIONS: dict[tuple[Any, ...], tuple[dict[str, Any], AffineQPData | None]] = {}
-_MAX_FORMULATIONS = 24
+#: ~6 MB each at N = 50; the cap keeps two models' worth (2 layers x 6 obstacle counts each).
+_FORMULATIONS = FormulationCache(cap=24)
 #: Instance attributes that are not part of a shared formulation (each instance its own).
 _OWN_ATTRIBUTES = frozenset({"model", "solver", "_values"})
 
@@ -274,10 +273,8 @@ class _Layer:
         entry = _FORMULATIONS.get(key)
         if entry is None:
             layer = cls(model, slots)
-            if len(_FORMULATIONS) >= _MAX_FORMULATIONS:
-                del _FORMULATIONS[next(iter(_FORMULATIONS))]
             data = layer.solver.data if isinstance(layer.solver, ParametricQP) else None
-            _FORMULATIONS[key] = ({k: v for k, v in vars(layer).items() if k not in _OWN_ATTRIBUTES}, data)
+            _FORMULATIONS.put(key, {k: v for k, v in vars(layer).items() if k not in _OWN_ATTRIBUTES}, data)
             return layer
         layer = cls.__new__(cls)
         vars(layer).update(entry[0])

@@ -28,13 +28,12 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import Any
 
 import cvxpy as cp
 import numpy as np
 
 from agents.qp import ParametricQP, parse_chain
-from agents.qp.data import AffineQPData
+from agents.qp.shared import FormulationCache
 from agents.speed_shaping.config import SLACK_VARIANTS, MPCConfig
 
 
@@ -63,10 +62,10 @@ class MPCSolution:
     solve_time_s: float
 
 
-#: the CVXPY formulation (attributes) and extracted QP map of each ``(MPCConfig, slack)`` built
-#: in this process; a few configs at most in any run (oldest dropped beyond the cap)
-_FORMULATIONS: dict[tuple[MPCConfig, str], tuple[dict[str, Any], AffineQPData | None]] = {}
-_MAX_FORMULATIONS = 16
+#: the formulation of each ``(MPCConfig, slack)`` built in this process (a few in any run)
+_FORMULATIONS = FormulationCache(cap=16)
+#: the attributes :meth:`SpeedShapingMPC._build` sets, shared by instances of one config
+_SHARED_ATTRIBUTES = ("x0", "x_ref", "d_bar", "v_bar", "params", "u", "x", "s_a", "s_u", "constraints", "problem")
 
 
 class SpeedShapingMPC:
@@ -78,7 +77,15 @@ class SpeedShapingMPC:
         self.cfg, self.slack = cfg, slack
         self.N, self.dt_h = cfg.n_steps, cfg.dt_h
         self.Ad, self.Bd = triple_integrator(self.dt_h)
-        self._build_or_reuse()
+        # The runner builds one agent per episode; the problem and its extracted QP map
+        # (~1 s) are shared by the instances of one config (agents.qp.shared). This instance
+        # writes its values into the shared Parameters only right before its own
+        # ``problem.solve`` (:meth:`solve_cvxpy`); backends and warm starts are its own.
+        shared = _FORMULATIONS.get((cfg, slack))
+        if shared is None:
+            self._build()
+        else:
+            self.__dict__.update(shared[0])
         self.backend_name = cfg.backend
         self._values: tuple[np.ndarray, ...] | None = None  # this instance's last parameter values
         self.qp: ParametricQP | None = None
@@ -86,30 +93,13 @@ class SpeedShapingMPC:
             outputs = {"u": self.u, "x": self.x}
             if self.s_a is not None and self.s_u is not None:
                 outputs.update(s_a=self.s_a, s_u=self.s_u)
-            data = _FORMULATIONS[(cfg, slack)][1]
+            data = None if shared is None else shared[1]
             self.qp = ParametricQP(self.problem, self.params, outputs, parse_chain(cfg.solver), states=[self.x], data=data)
-            _FORMULATIONS[(cfg, slack)] = (_FORMULATIONS[(cfg, slack)][0], self.qp.data)
+        if shared is None:
+            attributes = {n: getattr(self, n) for n in _SHARED_ATTRIBUTES}
+            _FORMULATIONS.put((cfg, slack), attributes, None if self.qp is None else self.qp.data)
 
     # -- formulation -----------------------------------------------------------------------
-    def _build_or_reuse(self) -> None:
-        """The CVXPY problem of ``(cfg, slack)``, built once per process and shared.
-
-        The runner builds one agent per episode, and extracting the QP's parameter map costs
-        about 1 s, a third of a cut-in episode. The problem, its Parameters and Variables are
-        immutable structure (this instance writes its values into the Parameters only right
-        before its own ``problem.solve``, :meth:`solve_cvxpy`), so instances of one config
-        share them; each instance keeps its own backends and warm starts.
-        """
-        key = (self.cfg, self.slack)
-        if key not in _FORMULATIONS:
-            self._build()
-            names = ("x0", "x_ref", "d_bar", "v_bar", "params", "u", "x", "s_a", "s_u", "constraints", "problem")
-            if len(_FORMULATIONS) >= _MAX_FORMULATIONS:
-                del _FORMULATIONS[next(iter(_FORMULATIONS))]
-            _FORMULATIONS[key] = ({n: getattr(self, n) for n in names}, None)
-        else:
-            self.__dict__.update(_FORMULATIONS[key][0])
-
     def _build(self) -> None:
         c, N = self.cfg, self.N
         self.x0 = cp.Parameter(3, name="x0")
@@ -187,7 +177,7 @@ class SpeedShapingMPC:
 
     def solve_cvxpy(self, solver: str | None = None) -> MPCSolution:
         """``problem.solve`` on the current parameter values (DPP cache: no re-canonicalization)."""
-        if self._values is not None:  # this instance's values (the Parameters are shared, see _build_or_reuse)
+        if self._values is not None:  # this instance's values (the Parameters are shared, see __init__)
             self.set_parameters(*self._values)
         name = {"piqp": cp.PIQP}.get(solver or self.cfg.solver, cp.CLARABEL)  # dense: no CVXPY path
         t0 = time.perf_counter()
