@@ -259,3 +259,32 @@ def test_lane_change_start_needs_room_in_the_corridor():
     mpc = RecedingHorizonMPC(model)
     plan, _ = mpc.plan(_braking_leader_two_lanes(model, lanes=1))
     assert mpc.counts["lane_change_starts"] == 0 and np.max(np.abs(plan.y)) < 1.0
+
+
+def test_task_lanes_corridor_keeps_the_start_lane_after_the_crossing():
+    """With ``task_lanes`` the corridor spans the start lane and the target lane for the whole
+    episode: once the ego is in the target lane it can still abort the lane change (a faster
+    car closing from behind); a new episode starts from its own lane again."""
+    from av_mpc_env.scene import SceneView
+    from tests.toy_scenes import make_scene
+
+    agent = make_agent("am-mpc", {"task": {"corridor": "task_lanes"}})
+    margin = agent.config.obstacles.road_margin_m
+
+    def view(y_m: float) -> SceneView:
+        obs = make_scene({"x_m": 0.0, "y_m": y_m, "speed_mps": 20.0, "lane": round(y_m / 4.0)}, lanes=3)
+        obs["task"][0] = 2.0  # target lane 2 (start in lane 1)
+        return SceneView(obs)
+
+    y_min, y_max = agent.corridor(view(4.0), 2)  # first decision step, in lane 1
+    assert y_min == pytest.approx(2.0 + 1.0 + margin) and y_max == pytest.approx(10.0 - 1.0 - margin)
+    assert agent.corridor(view(8.0), 2)[0] == pytest.approx(2.0 + 1.0 + margin)  # crossed: lane 1 stays
+    fresh = make_agent("am-mpc", {"task": {"corridor": "task_lanes"}})
+    assert fresh.corridor(view(8.0), 2)[0] == pytest.approx(6.0 + 1.0 + margin)  # started in lane 2
+    gym = pytest.importorskip("gymnasium")
+    import av_mpc_env  # noqa: F401  (registers the scenarios)
+
+    env = gym.make("av_mpc_env/lane-change-v0", config={"observation": {"type": "scene"}})
+    _, info = env.reset(seed=0)
+    agent.reset(env.observation_space, env.action_space, info)
+    assert agent.corridor(view(8.0), 2)[0] == pytest.approx(6.0 + 1.0 + margin)

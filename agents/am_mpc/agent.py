@@ -84,6 +84,7 @@ class AMAgent:
         self._issued: deque[float] = deque(maxlen=max(1, self.model.delay_steps))
         self._last_planned = math.nan
         self._reached_target = False
+        self._start_lane: int | None = None  # the lane of the first decision step (corridor)
         self.last_plan: Plan | None = None
         self.last_instance: Instance | None = None
         self.emergency = EmergencyBrake(config.safety)
@@ -122,6 +123,7 @@ class AMAgent:
         self._issued = deque(maxlen=max(1, self.model.delay_steps))
         self._last_planned = math.nan  # v_c[0] of the last plan followed (NaN: none or emergency)
         self._reached_target = False
+        self._start_lane = None
         self.last_plan = None
         self.emergency.reset()
 
@@ -240,17 +242,23 @@ class AMAgent:
 
     def corridor(self, view: SceneView, lane: int) -> tuple[float, float]:
         """Admissible range of the ego centre y [m]: the road edges (``task.corridor: road``)
-        (default) or [ours, ``task_lanes``] only the lanes the task involves — the ego's current lane,
-        the target lane and the return lane — so that lane changes stay the task's decision
-        and a braking leader is not overtaken through a lane nobody asked for. Minus half the
-        ego width and ``obstacles.road_margin_m``."""
+        (default) or [ours, ``task_lanes``] only the lanes the task involves — the lane the ego
+        started the episode in, its current lane, the target lane and the return lane — so that
+        lane changes stay the task's decision and a braking leader is not overtaken through a
+        lane nobody asked for. The start lane stays in the corridor after the ego has crossed into
+        the target lane, so that a lane change can still be aborted (a faster car closing from
+        behind in the target lane: without it the corridor shrank to the target lane and pinned
+        the ego to its edge until it was rear-ended). Minus half the ego width and
+        ``obstacles.road_margin_m``."""
         centres, widths = view.lane("center_y_m"), view.lane("width_m")
         if self.config.task.corridor == "road":
             used = np.arange(len(centres))
         else:
             n = len(centres)
             current = int(np.argmin(np.abs(centres - view.ego("y_m"))))
-            involved = [current, lane, int(round(view.task("target_lane")))]
+            if self._start_lane is None:
+                self._start_lane = current
+            involved = [self._start_lane, current, lane, int(round(view.task("target_lane")))]
             ret = int(round(view.task("return_lane")))
             if ret >= 0:
                 involved.append(ret)
