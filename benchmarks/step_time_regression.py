@@ -121,6 +121,76 @@ def summary(cpu_s: list[float]) -> tuple[float, float]:
     ms = np.asarray(cpu_s) * 1e3
     return float(np.median(ms)), float(np.percentile(ms, 95))
 
+Cell = tuple[str, str, int]  # (agent, scenario, seed), one episode per checkout
+
+
+def plan_cells(args: argparse.Namespace, scope: dict[str, list[str]], models: Path) -> list[Cell]:
+    """The episodes to run, each repeated ``--repeats`` (``--slow-repeats``) times."""
+    cells: list[Cell] = []
+    for agent in args.agents:
+        for scenario in scope[agent]:
+            if args.scenarios and scenario not in args.scenarios:
+                continue
+            if agent in RL_AGENTS and not (models / f"{agent}-{scenario}-seed0.zip").is_file():
+                print(f"skip {agent} {scenario}: no {models}/{agent}-{scenario}-seed0.zip")
+                continue
+            repeats = args.slow_repeats if agent in SLOW_AGENTS else args.repeats
+            cells += [(agent, scenario, seed) for seed in args.seeds for _ in range(repeats)]
+    return cells
+
+
+def run_cells(args: argparse.Namespace, cells: list[Cell], old: Path, new: Path,
+              models: Path) -> tuple[dict[tuple[str, str, str], list[float]], list[dict[str, Any]]]:
+    """Every cell on both checkouts, old/new order alternating: per (agent, scenario, side)
+    the CPU seconds of every step, and one record per episode."""
+    times: dict[tuple[str, str, str], list[float]] = {}
+    episodes = []
+    for i, (agent, scenario, seed) in enumerate(cells):
+        sides = [("old", old, args.old_config), ("new", new, args.new_config)]
+        for side, checkout, overrides in sides if i % 2 == 0 else sides[::-1]:
+            config = dict(overrides.get(agent, {}))
+            if agent in RL_AGENTS:
+                config = {"model_dir": str(models), "seed": 0, **config}
+            spec = {"agent": agent, "scenario": scenario, "seed": seed, "config": config}
+            if args.profile:
+                args.profile.mkdir(parents=True, exist_ok=True)
+                spec["profile"] = str((args.profile / f"{side}-{agent}-{scenario}-{seed}-{i}.prof").resolve())
+            out = run_one(checkout, spec)
+            times.setdefault((agent, scenario, side), []).extend(out["cpu_s"])
+            med, p95 = summary(out["cpu_s"])
+            episodes.append({"side": side, "agent": agent, "scenario": scenario, "seed": seed,
+                             "cpu_ms_median": med, "cpu_ms_p95": p95, "episode_cpu_s": out["episode_cpu_s"],
+                             "row": out["row"]})
+            print(f"  {side} {agent:33s} {scenario:15s} seed {seed}: {len(out['cpu_s'])} steps, "
+                  f"CPU median {med:7.2f} ms, p95 {p95:7.2f} ms, episode {out['episode_cpu_s']:5.1f} s CPU "
+                  f"(load {os.getloadavg()[0]:.1f})", flush=True)
+    return times, episodes
+
+
+def ratio_table(cells: list[Cell], times: dict[tuple[str, str, str], list[float]], wall_s: float) -> list[dict[str, Any]]:
+    """Print and return per agent and scenario (and "all" of an agent's steps) the median and
+    p95 CPU ms per step old / new and their ratios."""
+    rows = []
+    header = (f"{'agent':33s} {'scenario':15s} {'steps o/n':>9s} {'median old':>10s} {'new':>7s} {'ratio':>6s}"
+              f" {'p95 old':>8s} {'new':>7s} {'ratio':>6s}")
+    print(f"\nCPU ms per decision step (one run, {wall_s:.0f} s wall, "
+          f"load {os.getloadavg()[0]:.1f}; ! = median ratio > {MAX_RATIO})\n{header}")
+    for agent in dict.fromkeys(a for a, _s, _seed in cells):
+        agent_scenarios = list(dict.fromkeys(s for a, s, _seed in cells if a == agent))
+        for scenario in [*agent_scenarios, "all"]:
+            pick = agent_scenarios if scenario == "all" else [scenario]
+            o = [t for s in pick for t in times[(agent, s, "old")]]
+            n = [t for s in pick for t in times[(agent, s, "new")]]
+            (mo, po), (mn, pn) = summary(o), summary(n)
+            row = {"agent": agent, "scenario": scenario, "steps_old": len(o), "steps_new": len(n),
+                   "median_old_ms": mo, "median_new_ms": mn, "median_ratio": mn / mo,
+                   "p95_old_ms": po, "p95_new_ms": pn, "p95_ratio": pn / po}
+            rows.append(row)
+            flag = " !" if row["median_ratio"] > MAX_RATIO else ""
+            print(f"{agent:33s} {scenario:15s} {len(o):4d}/{len(n):<4d} {mo:10.3f} {mn:7.3f} {mn / mo:6.2f}"
+                  f" {po:8.3f} {pn:7.3f} {pn / po:6.2f}{flag}")
+    return rows
+
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -148,60 +218,12 @@ def main() -> None:
     if args.old is None:
         parser.error("--old is required")
     old, new = args.old.resolve(), args.new.resolve()
-    scope = scopes(new)
     models = new / "models"
-    cells = []
-    for agent in args.agents:
-        for scenario in scope[agent]:
-            if args.scenarios and scenario not in args.scenarios:
-                continue
-            if agent in RL_AGENTS and not (models / f"{agent}-{scenario}-seed0.zip").is_file():
-                print(f"skip {agent} {scenario}: no {models}/{agent}-{scenario}-seed0.zip")
-                continue
-            repeats = args.slow_repeats if agent in SLOW_AGENTS else args.repeats
-            cells += [(agent, scenario, seed) for seed in args.seeds for _ in range(repeats)]
+    cells = plan_cells(args, scopes(new), models)
     print(f"{len(cells)} episodes per checkout; old {old}, new {new}; load {os.getloadavg()[0]:.1f}")
-    times: dict[tuple[str, str, str], list[float]] = {}
-    episodes = []
     t_start = time.perf_counter()
-    for i, (agent, scenario, seed) in enumerate(cells):
-        sides = [("old", old, args.old_config), ("new", new, args.new_config)]
-        for side, checkout, overrides in sides if i % 2 == 0 else sides[::-1]:
-            config = dict(overrides.get(agent, {}))
-            if agent in RL_AGENTS:
-                config = {"model_dir": str(models), "seed": 0, **config}
-            spec = {"agent": agent, "scenario": scenario, "seed": seed, "config": config}
-            if args.profile:
-                args.profile.mkdir(parents=True, exist_ok=True)
-                spec["profile"] = str((args.profile / f"{side}-{agent}-{scenario}-{seed}-{i}.prof").resolve())
-            out = run_one(checkout, spec)
-            times.setdefault((agent, scenario, side), []).extend(out["cpu_s"])
-            med, p95 = summary(out["cpu_s"])
-            episodes.append({"side": side, "agent": agent, "scenario": scenario, "seed": seed,
-                             "cpu_ms_median": med, "cpu_ms_p95": p95, "episode_cpu_s": out["episode_cpu_s"],
-                             "row": out["row"]})
-            print(f"  {side} {agent:33s} {scenario:15s} seed {seed}: {len(out['cpu_s'])} steps, "
-                  f"CPU median {med:7.2f} ms, p95 {p95:7.2f} ms, episode {out['episode_cpu_s']:5.1f} s CPU "
-                  f"(load {os.getloadavg()[0]:.1f})", flush=True)
-    rows = []
-    header = (f"{'agent':33s} {'scenario':15s} {'steps o/n':>9s} {'median old':>10s} {'new':>7s} {'ratio':>6s}"
-              f" {'p95 old':>8s} {'new':>7s} {'ratio':>6s}")
-    print(f"\nCPU ms per decision step (one run, {time.perf_counter() - t_start:.0f} s wall, "
-          f"load {os.getloadavg()[0]:.1f}; ! = median ratio > {MAX_RATIO})\n{header}")
-    for agent in dict.fromkeys(a for a, _s, _seed in cells):
-        agent_scenarios = list(dict.fromkeys(s for a, s, _seed in cells if a == agent))
-        for scenario in [*agent_scenarios, "all"]:
-            pick = agent_scenarios if scenario == "all" else [scenario]
-            o = [t for s in pick for t in times[(agent, s, "old")]]
-            n = [t for s in pick for t in times[(agent, s, "new")]]
-            (mo, po), (mn, pn) = summary(o), summary(n)
-            row = {"agent": agent, "scenario": scenario, "steps_old": len(o), "steps_new": len(n),
-                   "median_old_ms": mo, "median_new_ms": mn, "median_ratio": mn / mo,
-                   "p95_old_ms": po, "p95_new_ms": pn, "p95_ratio": pn / po}
-            rows.append(row)
-            flag = " !" if row["median_ratio"] > MAX_RATIO else ""
-            print(f"{agent:33s} {scenario:15s} {len(o):4d}/{len(n):<4d} {mo:10.3f} {mn:7.3f} {mn / mo:6.2f}"
-                  f" {po:8.3f} {pn:7.3f} {pn / po:6.2f}{flag}")
+    times, episodes = run_cells(args, cells, old, new, models)
+    rows = ratio_table(cells, times, time.perf_counter() - t_start)
     args.out.write_text(json.dumps({"old": str(old), "new": str(new), "seeds": args.seeds,
                                     "old_config": args.old_config, "new_config": args.new_config,
                                     "rows": rows, "episodes": episodes}, indent=1))
