@@ -276,8 +276,10 @@ def test_task_lanes_corridor_keeps_the_start_lane_after_the_crossing():
         obs["task"][0] = 2.0  # target lane 2 (start in lane 1)
         return SceneView(obs)
 
-    y_min, y_max = agent.corridor(view(4.0), 2)  # first decision step, in lane 1
+    agent.observe(view(4.0))  # first decision step, in lane 1
+    y_min, y_max = agent.corridor(view(4.0), 2)
     assert y_min == pytest.approx(2.0 + 1.0 + margin) and y_max == pytest.approx(10.0 - 1.0 - margin)
+    agent.observe(view(8.0))
     assert agent.corridor(view(8.0), 2)[0] == pytest.approx(2.0 + 1.0 + margin)  # crossed: lane 1 stays
     fresh = make_agent("am-mpc", {"task": {"corridor": "task_lanes"}})
     assert fresh.corridor(view(8.0), 2)[0] == pytest.approx(6.0 + 1.0 + margin)  # started in lane 2
@@ -287,4 +289,29 @@ def test_task_lanes_corridor_keeps_the_start_lane_after_the_crossing():
     env = gym.make("av_mpc_env/lane-change-v0", config={"observation": {"type": "scene"}})
     _, info = env.reset(seed=0)
     agent.reset(env.observation_space, env.action_space, info)
+    agent.observe(view(8.0))
     assert agent.corridor(view(8.0), 2)[0] == pytest.approx(6.0 + 1.0 + margin)
+
+
+def test_return_lane_only_after_the_target_lane_was_reached():
+    """Overtaking: the agent steers for ``task.return_lane`` only once it has been in the target
+    lane (``observe``) and the return lane is clear over the horizon; a car of the return lane
+    next to it keeps it in the target lane."""
+    from av_mpc_env.scene import SceneView
+    from tests.toy_scenes import make_scene, toy_info, toy_spaces
+
+    agent = make_agent("am-mpc")
+
+    def view(y_m: float, vehicles=()) -> SceneView:
+        obs = make_scene({"x_m": 0.0, "y_m": y_m, "speed_mps": 20.0, "lane": round(y_m / 4.0)}, vehicles, lanes=2)
+        obs["task"][0], obs["task"][1] = 1.0, 0.0  # overtake in lane 1, return to lane 0
+        return SceneView(obs)
+
+    agent.observe(view(0.0))
+    assert agent.target_lane(view(0.0)) == 1  # not yet in the target lane: no return
+    agent.observe(view(4.0))
+    assert agent.target_lane(view(4.0)) == 0  # reached, return lane empty
+    beside = [{"x_m": 2.0, "y_m": 0.0, "speed_mps": 20.0, "lane": 0.0}]
+    assert agent.target_lane(view(4.0, beside)) == 1  # return lane blocked
+    agent.reset(*toy_spaces(lateral=True), toy_info(lateral=True))
+    assert agent.target_lane(view(4.0)) == 1  # a new episode has not reached it yet

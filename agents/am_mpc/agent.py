@@ -134,6 +134,7 @@ class AMAgent:
             raise RuntimeError("call reset() before act()")
         view = SceneView(obs)
         try:
+            self.observe(view)
             inst = self.instance(view)
             self.last_instance = inst  # what was solved (benchmarks record it)
             plan, source = self.mpc.plan(inst, self.decision_steps, accept=lambda p: self.on_road(view, p))
@@ -183,9 +184,6 @@ class AMAgent:
         within [-clear_behind, +clear_ahead] of it over the horizon (constant speeds)."""
         target = int(round(view.task("target_lane")))
         ret = int(round(view.task("return_lane")))
-        centres = view.lane("center_y_m")
-        if abs(view.ego("y_m") - centres[target]) < self.config.task.reached_tolerance_m:
-            self._reached_target = True
         if ret < 0 or ret == target or not self._reached_target:
             return target
         t = self.config.task
@@ -201,8 +199,20 @@ class AMAgent:
         blocked = np.any((dx > -t.return_clear_behind_m) & (dx < t.return_clear_ahead_m))
         return target if blocked else ret
 
+    def observe(self, view: SceneView) -> None:
+        """Update the episode state later decisions depend on, once per decision step and before
+        the instance is built: the lane of the first decision step (``corridor``) and whether the
+        ego has reached the target lane (``target_lane``: only then may it return)."""
+        centres = view.lane("center_y_m")
+        if self._start_lane is None:
+            self._start_lane = int(np.argmin(np.abs(centres - view.ego("y_m"))))
+        target = int(round(view.task("target_lane")))
+        if abs(view.ego("y_m") - centres[target]) < self.config.task.reached_tolerance_m:
+            self._reached_target = True
+
     def instance(self, view: SceneView) -> Instance:
-        """The MPC problem of this decision step (measured state, task, obstacles)."""
+        """The MPC problem of this decision step (measured state, task, obstacles); call
+        ``observe`` first (``act`` does)."""
         lim, N, dt = self.model.limits, self.model.N, self.model.dt
         v0 = float(np.clip(view.ego("speed_mps"), 0.0, lim.v_max_mps))
         # The plan starts from a state inside the bounds (a measured yaw rate slightly beyond
@@ -256,9 +266,8 @@ class AMAgent:
         else:
             n = len(centres)
             current = int(np.argmin(np.abs(centres - view.ego("y_m"))))
-            if self._start_lane is None:
-                self._start_lane = current
-            involved = [self._start_lane, current, lane, int(round(view.task("target_lane")))]
+            start = current if self._start_lane is None else self._start_lane
+            involved = [start, current, lane, int(round(view.task("target_lane")))]
             ret = int(round(view.task("return_lane")))
             if ret >= 0:
                 involved.append(ret)
