@@ -14,7 +14,7 @@ Units are SI throughout: metres, seconds, m/s, m/s^2, radians.
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -282,10 +282,15 @@ class ScenarioConfig:
         if not self.randomized or not self.randomization:
             return self
         data = to_dict(self)
+        # The draw is validated as a whole; its ranges are not probed again (``_check_randomization``
+        # did when this config was built): the probes built 2 configs per range and were 90 % of
+        # a reset (about 0.1 s with the cut-in's ranges).
+        data["randomization"] = []
         for r in self.randomization:
             value = rng.uniform(r.low, r.high)
             set_dotted(data, r.key, int(round(value)) if r.integer else float(value))
-        return from_dict(ScenarioConfig, data, where=f"{self.scenario} (randomized draw)")
+        draw = from_dict(ScenarioConfig, data, where=f"{self.scenario} (randomized draw)")
+        return replace(draw, randomization=self.randomization)
 
     @property
     def target_lane(self) -> int:

@@ -112,6 +112,24 @@ def test_randomization_end_that_overlaps_is_refused() -> None:
         _make("leader-braking", randomization=bad)
 
 
+def test_a_draw_keeps_its_ranges_and_lies_inside_them() -> None:
+    """``drawn`` validates the drawn config as a whole but does not probe its ranges again;
+    the draw still carries them (``randomized`` and ``randomization`` are unchanged)."""
+    from av_mpc_env.config import to_dict
+
+    cfg = av_mpc_env.load_scenario_config("leader-braking", {"randomized": True})
+    draws = [cfg.drawn(np.random.default_rng(k)) for k in range(5)]
+    for draw in draws:
+        assert draw.randomized and draw.randomization == cfg.randomization
+        data = to_dict(draw)
+        for r in cfg.randomization:
+            node = data
+            for part in r.key.split("."):
+                node = node[int(part)] if isinstance(node, list) else node[part]
+            assert r.low <= node <= r.high, r.key
+    assert len({to_dict(d)["vehicles"][0]["x_m"] for d in draws}) == 5
+
+
 # ---------------------------------------------------------------------------- case 11: CLI flags
 @pytest.mark.parametrize(("flags", "match"), [
     (["--episodes", "100001"], r"--episodes: 100001 is out of range; allowed range \[1, 100000\]"),
