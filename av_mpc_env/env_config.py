@@ -283,8 +283,8 @@ class ScenarioConfig:
             return self
         data = to_dict(self)
         # The draw is validated as a whole; its ranges are not probed again (``_check_randomization``
-        # did when this config was built): the probes built 2 configs per range and were 90 % of
-        # a reset (about 0.1 s with the cut-in's ranges).
+        # did when this config was built): the probes built 2 configs per range and were about
+        # 3/4 of a randomized reset's CPU (cut-in: 22 ms, 5.5 ms without them).
         data["randomization"] = []
         for r in self.randomization:
             value = rng.uniform(r.low, r.high)

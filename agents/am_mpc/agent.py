@@ -205,7 +205,7 @@ class AMAgent:
         ego has reached the target lane (``target_lane``: only then may it return)."""
         centres = view.lane("center_y_m")
         if self._start_lane is None:
-            self._start_lane = int(np.argmin(np.abs(centres - view.ego("y_m"))))
+            self._start_lane = _nearest_lane(view)
         target = int(round(view.task("target_lane")))
         if abs(view.ego("y_m") - centres[target]) < self.config.task.reached_tolerance_m:
             self._reached_target = True
@@ -265,7 +265,7 @@ class AMAgent:
             used = np.arange(len(centres))
         else:
             n = len(centres)
-            current = int(np.argmin(np.abs(centres - view.ego("y_m"))))
+            current = _nearest_lane(view)
             start = current if self._start_lane is None else self._start_lane
             involved = [start, current, lane, int(round(view.task("target_lane")))]
             ret = int(round(view.task("return_lane")))
@@ -342,6 +342,11 @@ class AMAgent:
             actuator_dead_time_s=float(self.model.delay_steps * self.model.dt),
             actuator_identified=self.fit is not None,
         )
+
+
+def _nearest_lane(view: SceneView) -> int:
+    """The lane whose centre line is nearest the ego centre (the lane the ego is in)."""
+    return int(np.argmin(np.abs(view.lane("center_y_m") - view.ego("y_m"))))
 
 
 def obstacle_ellipse_axes(
