@@ -110,6 +110,7 @@ def test_a_run_in_parts_fills_one_folder_and_reports_across_seeds(tmp_path: Path
     assert main([*base, "--only-agent", "pool"]) == 0  # the sac model is not needed for this part
     report = (out / "report.md").read_text()
     assert "INCOMPLETE: 4 of 6 episodes done" in report and "## Across training seeds" in report
+    assert "n = 2: t = 12.71)" in report  # the t quantile of the seeds that ran, not of those declared
     summary = json.loads((out / "summary.json").read_text())
     pool = summary["training_seeds"]["leader-braking"]["pool"]
     assert pool["n"] == 2 and pool["agents"] == ["idm-a", "idm-b"]

@@ -350,12 +350,21 @@ def write_report(path: str | Path, figures: bool = True) -> dict[str, Any]:
     return summary
 
 
+def t_quantiles_text(ns: list[int]) -> str:
+    """'n = 2: t = 12.71; n = 3: t = 4.30' for the sample sizes that occur (no interval at n = 1)."""
+    from scipy.stats import t  # noqa: PLC0415 (as in t_half_width)
+
+    parts = [f"n = {n}: t = {t.ppf(0.975, n - 1):.2f}" if n > 1 else "n = 1: no interval" for n in sorted(set(ns))]
+    return "; ".join(parts)
+
+
 def _across_section(across: dict[str, dict[str, dict[str, Any]]]) -> list[str]:
+    ns = [g["n"] for by in across.values() for g in by.values()]
     return ["## Across training seeds", "",
             "One trained model is one sample of its algorithm. Per agent, each training seed's mean over "
             "its episodes is one value; the table gives the mean of those values with the 95 % Student-t "
-            "interval across training seeds (n - 1 degrees of freedom; n = 3: t = 4.30), and the "
-            "per-seed collision rates. The per-seed rows are in the table above.", "",
+            f"interval across the training seeds that ran (n - 1 degrees of freedom; {t_quantiles_text(ns)}), "
+            "and the per-seed collision rates. The per-seed rows are in the table above.", "",
             training_seed_table(across), ""]
 
 
