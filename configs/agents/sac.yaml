@@ -16,7 +16,8 @@ train:
   tau: 0.005
   gamma: 0.99
   train_freq: 1               # [vec-env steps] = 4 transitions with n_envs 4
-  gradient_steps: 1           # benchmarks/rl_speed.py idle machine: 225 steps/s, 2e5 steps in ~15 min (1,1,1: 69/s, 49 min)
+  gradient_steps: 1           # benchmarks/rl_speed.py once measured 225 steps/s idle; full 2e5-step runs since: 82-88 steps/s
+                              # with a core to itself (~40 min), ~45 with 3 runs on 2 cores (README, RL baselines)
   ent_coef: auto
   net_arch: [256, 256]
   torch_threads: 1
