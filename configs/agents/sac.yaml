@@ -17,7 +17,7 @@ train:
   gamma: 0.99
   train_freq: 1               # [vec-env steps] = 4 transitions with n_envs 4
   gradient_steps: 1           # benchmarks/rl_speed.py once measured 225 steps/s idle; full 2e5-step runs since: 82-88 steps/s
-                              # with a core to itself (~40 min), ~45 with 3 runs on 2 cores (README, RL baselines)
+                              # with a core to itself (~40 min), 52 each with 3 runs on 2 cores (README, RL baselines)
   ent_coef: auto
   net_arch: [256, 256]
   torch_threads: 1
