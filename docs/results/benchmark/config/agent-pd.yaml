@@ -1,0 +1,20 @@
+name: pd
+k_p: 4.0
+k_d: 0.1
+horizon_s: 7.0
+n_steps: 30
+reference:
+  a_r_mps2: -0.981
+  a_accel_mps2: 0.981
+  v_bar_stop_mps: 0.1389
+  stop_zone_m: 2.0
+  stop_margin_m: 0.5
+  t_thw_s: 3.3
+  t_ttc_s: 0.3
+  ds_bar_m: 5.0
+  k_s: 0.4
+  k_v: 0.35
+  d_bar_gap_m: 5.0
+  leader_prediction: constant_acceleration
+actuator_tau_s: 0.5
+lane_keeping: true
