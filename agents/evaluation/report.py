@@ -43,14 +43,19 @@ SUMMARY_METRICS = (*METRIC_NAMES, "return", "step_time_ms_mean", "step_time_ms_p
 PAIRED_METRICS = ("collision", "min_front_gap_m", "accel_dev_rms", "rms_jerk", "mean_speed_mps")
 
 
+def t_quantile(n: int, level: float = 0.95) -> float:
+    """The two-sided Student-t quantile t(0.5 + level / 2, n - 1) of a mean over n >= 2 values."""
+    from scipy.stats import t  # noqa: PLC0415 (scipy comes with cvxpy; loaded when reporting)
+
+    return float(t.ppf(0.5 + level / 2.0, n - 1))
+
+
 def t_half_width(values: np.ndarray, level: float = 0.95) -> float:
     """Half-width of the Student-t confidence interval of the mean (0 for n < 2)."""
     n = values.size
     if n < 2:
         return 0.0
-    from scipy.stats import t  # noqa: PLC0415 (scipy comes with cvxpy; loaded when reporting)
-
-    return float(t.ppf(0.5 + level / 2.0, n - 1) * values.std(ddof=1) / math.sqrt(n))
+    return t_quantile(n, level) * float(values.std(ddof=1)) / math.sqrt(n)
 
 
 def mean_interval(values: np.ndarray, bounds: tuple[float, float] | None = None) -> dict[str, Any]:
@@ -352,9 +357,7 @@ def write_report(path: str | Path, figures: bool = True) -> dict[str, Any]:
 
 def t_quantiles_text(ns: list[int]) -> str:
     """'n = 2: t = 12.71; n = 3: t = 4.30' for the sample sizes that occur (no interval at n = 1)."""
-    from scipy.stats import t  # noqa: PLC0415 (as in t_half_width)
-
-    parts = [f"n = {n}: t = {t.ppf(0.975, n - 1):.2f}" if n > 1 else "n = 1: no interval" for n in sorted(set(ns))]
+    parts = [f"n = {n}: t = {t_quantile(n):.2f}" if n > 1 else "n = 1: no interval" for n in sorted(set(ns))]
     return "; ".join(parts)
 
 
