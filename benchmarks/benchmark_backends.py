@@ -14,9 +14,10 @@ every set):
 Two modes:
 
 ``--mode sample`` (default): ``--episodes`` seeds per (scenario, agent) cell of the experiment,
-one process, after one untimed episode per agent config (the construction a worker pays once per
-run: imports, the QP build and its parameter map), each task run once per set that changes its agent, the sets interleaved per task
-(rotating which runs first) so that machine load hits every set alike. An agent whose config
+one process, after one untimed episode per agent config (the construction a worker pays once
+per run: imports, the QP build and its parameter map); then each task runs once per set that
+changes its agent, the sets interleaved per task (rotating which runs first) so that machine
+load hits every set alike. An agent whose config
 is the same in two sets runs once and its time counts for both (same code, same config, same
 episode). The end-to-end time of the full run is extrapolated as the summed episode wall time
 (agent and env construction included) times ``--target-seeds / --episodes``, divided by the
@@ -24,8 +25,8 @@ workers: the runner's efficiency with 2 workers (86-93 %, ``eval_throughput.py``
 set alike, so the ratio of two sets does not depend on it.
 
 ``--mode full``: the experiment itself at ``--target-seeds`` seeds and ``--workers`` workers
-once per set, one after the other, wall clock as a user sees it (about 1.5-2 h per set on an
-idle 2-vCPU machine: run it there).
+once per set, one after the other, wall clock as a user sees it (the sample run extrapolates
+about 75 min per set at 30 seeds on the 2-vCPU machine: run it on an idle one).
 
     PYTHONPATH=. python benchmarks/benchmark_backends.py --episodes 3
     PYTHONPATH=. python benchmarks/benchmark_backends.py --mode full --target-seeds 30 --workers 2
