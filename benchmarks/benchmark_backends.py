@@ -43,9 +43,9 @@ import time
 from collections import defaultdict
 from dataclasses import replace
 
-from backend_closed_loop import BACKEND_KEYS  # type: ignore[import-not-found]
+from backend_closed_loop import backend_config  # type: ignore[import-not-found]
 
-from agents.evaluation.experiment import AgentSpec, Experiment, load_experiment, with_overrides
+from agents.evaluation.experiment import AgentSpec, Experiment, load_experiment, select_agents, with_overrides
 from agents.evaluation.runner import EpisodeTask, run_episode, run_tasks, tasks_of
 from av_mpc_env.config import deep_merge
 
@@ -53,18 +53,13 @@ SPEED_SHAPING = ("speed-shaping-mpc", "speed-shaping-mpc-constant-slack", "mpc-n
 AM_FAMILY = ("am-mpc", "am-mpc-no-actuator", "joint-mpc")
 
 
-def _backend(agent: str, backend: str) -> dict:
-    section, key = BACKEND_KEYS[agent]
-    return {section: {key: backend}}
-
-
 #: per set: agent name -> config override
 SETS: dict[str, dict[str, dict]] = {
     "clarabel": {},
-    "verified": {a: _backend(a, "dense+clarabel") for a in SPEED_SHAPING},
+    "verified": {a: backend_config(a, "dense+clarabel") for a in SPEED_SHAPING},
     "am-dense": {
-        **{a: _backend(a, "dense+clarabel") for a in SPEED_SHAPING},
-        **{a: deep_merge(_backend(a, "dense+clarabel"), {"slack_structure": "per_family"}) for a in AM_FAMILY},
+        **{a: backend_config(a, "dense+clarabel") for a in SPEED_SHAPING},
+        **{a: deep_merge(backend_config(a, "dense+clarabel"), {"slack_structure": "per_family"}) for a in AM_FAMILY},
     },
 }
 
@@ -157,14 +152,16 @@ def main() -> None:
     parser.add_argument("--sets", nargs="+", choices=list(SETS), default=list(SETS),
                         help="backend sets, the first is the reference")
     parser.add_argument("--scenario", nargs="+", default=None, help="only these scenarios (a quick look)")
-    parser.add_argument("--agent", nargs="+", default=None, help="only these agents (a quick look)")
+    parser.add_argument("--only-agent", nargs="+", default=None,
+                        help="only these agents or groups (ppo = every training seed), a quick look")
     parser.add_argument("--out", default=None, help="sample mode: write the episode wall times here (JSON)")
     args = parser.parse_args()
     episodes = args.episodes if args.mode == "sample" else args.target_seeds
     exp = with_overrides(load_experiment(args.experiment), episodes=episodes, seed=args.seed,
                          scenarios=args.scenario)
-    if args.agent:
-        exp = replace(exp, agents=tuple(a for a in exp.agents if a.agent in args.agent))
+    if args.only_agent:
+        keep = select_agents(exp, args.only_agent)
+        exp = replace(exp, agents=tuple(a for a in exp.agents if a.name in keep))
     if args.mode == "sample":
         times = sample(exp, args.sets)
         if args.out:
