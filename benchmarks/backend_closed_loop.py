@@ -11,6 +11,10 @@ expected to match exactly.
     python benchmarks/backend_closed_loop.py                      # speed-shaping, 50 seeds x 3
     python benchmarks/backend_closed_loop.py --agent am-mpc --experiment am-actuator \\
         --scenario lane-change leader-braking --episodes 10 --config '{"slack_structure": "per_family"}'
+
+With ``--results DIR`` the episodes are written to the results folder DIR as they finish (the
+``av-mpc evaluate`` machinery), and a rerun with the same arguments resumes it: for runs of an
+hour or more.
 """
 
 from __future__ import annotations
@@ -22,10 +26,11 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from agents.evaluation.api import run_experiment
-from agents.evaluation.experiment import AgentSpec, load_experiment, with_overrides
-from av_mpc_env.config import deep_merge
+from agents.evaluation.experiment import AgentSpec, Experiment, load_experiment, with_overrides
+from av_mpc_env.config import deep_merge, to_dict
 
 #: Where each agent family names its QP backend (config key path).
 BACKEND_KEYS = {
@@ -89,6 +94,23 @@ def compare(df, reference: str, candidate: str, tol: float) -> tuple[bool, list[
     return ok, lines
 
 
+def run_in_folder(exp: Experiment, out: Path, workers: int):
+    """Run ``exp`` into the results folder ``out`` (rows appended as episodes finish; an existing
+    folder is resumed) and return its episodes as a DataFrame."""
+    import pandas as pd
+
+    from agents.evaluation import cli
+
+    spec = out.parent / f"{out.name}.experiment.yaml"  # the CLI takes an experiment file
+    spec.parent.mkdir(parents=True, exist_ok=True)
+    spec.write_text(yaml.safe_dump(to_dict(exp), sort_keys=False), encoding="utf-8")
+    argv = ["evaluate", "--experiment", str(spec), "--out", str(out), "--workers", str(workers), "--no-figures"]
+    rc = cli.main(argv + (["--resume"] if (out / "episodes.csv").exists() else []))
+    if rc != 0:
+        raise SystemExit(f"the run into {out} stopped (exit {rc}); rerun the same command to resume it")
+    return pd.read_csv(out / "episodes.csv")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--agent", default="speed-shaping-mpc", help="agent whose backend is swapped")
@@ -102,15 +124,22 @@ def main() -> None:
                         help="agent config overrides for both runs (JSON), e.g. the AM slack structure")
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--out", type=Path, default=None, help="write the episodes of both as CSV")
+    parser.add_argument("--results", type=Path, default=None,
+                        help="run into this results folder, incrementally; the same command again resumes it")
     args = parser.parse_args()
     exp = with_overrides(load_experiment(args.experiment), scenarios=args.scenario, episodes=args.episodes,
                          seed=args.seed, randomized=True)
     agents = tuple(AgentSpec(agent=args.agent, label=label,
                              config=deep_merge(args.config, backend_config(args.agent, backend)))
                    for label, backend in (("clarabel", "clarabel"), (args.candidate, args.candidate)))
-    exp = replace(exp, agents=agents, reference="clarabel")
+    exp = replace(exp, name=f"backend-closed-loop-{args.agent}", agents=agents, reference="clarabel",
+                  description=f"{args.agent} on Clarabel and on {args.candidate}, paired by seed "
+                              f"(benchmarks/backend_closed_loop.py)")
     t0 = time.perf_counter()
-    df = run_experiment(exp, executor="process" if args.workers > 1 else "sequential", workers=args.workers)
+    if args.results is not None:
+        df = run_in_folder(exp, args.results, args.workers)
+    else:
+        df = run_experiment(exp, executor="process" if args.workers > 1 else "sequential", workers=args.workers)
     wall = time.perf_counter() - t0
     ok, lines = compare(df, "clarabel", args.candidate, args.tol)
     print(f"{args.agent} {json.dumps(args.config) if args.config else ''}: Clarabel vs {args.candidate}, "
