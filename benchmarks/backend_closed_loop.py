@@ -6,7 +6,11 @@ metric is within ``--tol`` (default 2 %) of the Clarabel mean (relative to max(|
 a metric near 0, e.g. the stop-line overrun, is compared in absolute terms). It also prints the
 largest per-episode difference: one closed loop amplifies round-off (a different summation order
 of the same QP data changes single-episode metrics by up to ~1 %), so single episodes are not
-expected to match exactly.
+expected to match exactly. Where the episodes diverge (the AM alternation turns 1e-6 differences
+into other manoeuvres) the mean difference is a sampling question, so each metric also gets the
+paired difference with its 95 % t interval (both relative to the same scale), the number of
+episodes that agree to 1e-4, and the seeds the interval would need to be narrower than ``--tol``
+(``(t sd / tol)^2`` at this run's per-seed spread).
 
     python benchmarks/backend_closed_loop.py                      # speed-shaping, 50 seeds x 3
     python benchmarks/backend_closed_loop.py --agent am-mpc --experiment am-actuator \\
@@ -21,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -30,6 +35,7 @@ import yaml
 
 from agents.evaluation.api import run_experiment
 from agents.evaluation.experiment import AgentSpec, Experiment, load_experiment, with_overrides
+from agents.evaluation.report import t_half_width, t_quantile
 from av_mpc_env.config import deep_merge, to_dict
 
 #: Where each agent family names its QP backend (config key path).
@@ -76,7 +82,8 @@ def compare(df, reference: str, candidate: str, tol: float) -> tuple[bool, list[
         ok &= same_collisions
         lines.append(f"\n{scenario}: {len(ref)} seeds, collisions {int(ref['collision'].sum())} (Clarabel) vs "
                      f"{int(cand['collision'].sum())} ({candidate}), equal on every seed: {same_collisions}")
-        lines.append(f"  {'metric':22s}{'Clarabel':>12s}{candidate:>14s}{'mean diff':>11s}{'max ep diff':>13s}")
+        lines.append(f"  {'metric':22s}{'Clarabel':>12s}{candidate:>14s}{'mean diff':>11s}{'max ep diff':>13s}"
+                     f"{'paired diff [95% CI]':>26s}{'eps equal':>11s}{'seeds for tol':>15s}")
         for metric, floor in KEY_METRICS.items():
             if metric not in ref:
                 continue
@@ -90,8 +97,19 @@ def compare(df, reference: str, candidate: str, tol: float) -> tuple[bool, list[
             within = bool(mean_diff <= tol)
             ok &= within
             lines.append(f"  {metric:22s}{a.mean():12.4g}{b.mean():14.4g}{100 * mean_diff:10.2f}%{100 * ep_diff:12.2f}%"
-                         f"{'' if within else '  <- over'}")
+                         f"{_paired(a, b, max(abs(a.mean()), floor), tol)}{'' if within else '  <- over'}")
     return ok, lines
+
+
+def _paired(a: np.ndarray, b: np.ndarray, scale: float, tol: float) -> str:
+    """The paired difference b - a relative to ``scale`` with its 95 % t interval, the episodes
+    equal to 1e-4 relative, and the seeds an interval of half-width ``tol`` would need."""
+    d = (b - a) / scale
+    half = t_half_width(d)
+    equal = int(np.sum(np.abs(b - a) <= 1e-4 * np.maximum(np.abs(a), 1e-12)))
+    need = "-" if half == 0 or a.size < 2 else f"{max(2, math.ceil((t_quantile(a.size) * d.std(ddof=1) / tol) ** 2))}"
+    ci = f"{100 * d.mean():+.2f}% [{100 * (d.mean() - half):+.2f}, {100 * (d.mean() + half):+.2f}]"
+    return f"{ci:>26s}{equal:>6d}/{a.size:<4d}{need:>15s}"
 
 
 def run_in_folder(exp: Experiment, out: Path, workers: int):
