@@ -62,3 +62,21 @@ def test_a_state_map_that_disagrees_with_the_rows_is_dropped(monkeypatch):
     a, b = layer.solve(inst, guess), ref.solve(inst, guess)
     assert a.ok and b.ok
     np.testing.assert_allclose(a.v_c, b.v_c, atol=1e-4)
+
+
+@pytest.mark.parametrize("layer_cls", [AngularLayer, VelocityLayer])
+def test_dense_layer_qps_start_from_an_empty_active_set(layer_cls):
+    """H and the rows change every solve here, and a DAQP workspace warm-started after such an
+    update reported optimal at points above Clarabel's optimum (up to 3e-4 relative, 23 of 808
+    layer QPs of a stop-line episode): so every solve starts cold, and the same instance twice
+    takes the same DAQP iterations each time after the first (warm, the repeats would take
+    about none: the first solve's active set is already optimal)."""
+    model = model_for("dense", {"model": "first_order", "tau_s": 0.5}, "per_family")
+    layer = layer_cls(model, 1)
+    inst = localize(following_instance(model, gap_m=12.0, v0=15.0, leader_speed=8.0))
+    guess = model.lane_following_plan(inst)
+    first, second, third = (layer.solve(inst, guess, *LAYER_ARGS[layer_cls]) for _ in range(3))
+    assert first.ok and second.ok and third.ok and layer.solver.stats.backends["dense"].failures == 0
+    assert second.qp_iterations > 1
+    assert third.qp_iterations == second.qp_iterations
+    np.testing.assert_allclose(third.v_c, first.v_c, atol=1e-9)

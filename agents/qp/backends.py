@@ -201,7 +201,13 @@ DAQP_SETTINGS = {"primal_tol": 1e-9}
 
 class DenseBackend:
     """The condensed QP (:class:`agents.qp.condense.Condensed`) solved by a persistent DAQP
-    workspace (warm start from the previous active set).
+    workspace: warm-started from the previous active set while H and the rows are constant (the
+    speed-shaping MPC), cold (empty active set) when they change per solve (the AM layers and
+    the joint SCP). Warm-started after an H/A update, DAQP reported optimal at points up to
+    3e-4 (relative) above Clarabel's optimum on 23 of 808 AM layer QPs with ``per_family``
+    slacks (stop-line seed 0, the first 108 steps; singular H in the slack columns); cold, on
+    3 (at most 2e-6), with about as many DAQP iterations in all (20730 for 708 QPs against
+    20096 for 808).
 
     A solution is accepted only if DAQP reports optimal (exit flag 1; its primal tolerance
     holds for the condensed rows, which are the QP's inequality rows) and the rows the
@@ -266,10 +272,11 @@ class DenseBackend:
             if self._model is None:
                 self._setup(dense)
             assert self._model is not None
-            if c.constant:
+            if c.constant:  # warm start: the active set of the last solve is kept
                 flag = self._model.update(f=dense.f, bupper=dense.bu, blower=dense.bl)
-            else:  # new H and rows; the active set of the last solve is kept (warm start)
-                flag = self._model.update(H=dense.H, f=dense.f, A=dense.A, bupper=dense.bu, blower=dense.bl)
+            else:  # new H and rows: start from an empty active set (see the class docstring)
+                flag = self._model.update(H=dense.H, f=dense.f, A=dense.A, bupper=dense.bu, blower=dense.bl,
+                                          sense=self._cold)
             if flag < 0:
                 raise RuntimeError(f"daqp update exit flag {flag} (bounds cross: infeasible)")
             y, _, flag, info = self._model.solve()
