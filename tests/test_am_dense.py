@@ -66,11 +66,11 @@ def test_a_state_map_that_disagrees_with_the_rows_is_dropped(monkeypatch):
 
 @pytest.mark.parametrize("layer_cls", [AngularLayer, VelocityLayer])
 def test_dense_layer_qps_start_from_an_empty_active_set(layer_cls):
-    """H and the rows change every solve here, and a DAQP workspace warm-started after such an
-    update reported optimal at points above Clarabel's optimum (up to 3e-4 relative, 23 of 808
-    layer QPs of a stop-line episode): so every solve starts cold, and the same instance twice
-    takes the same DAQP iterations each time after the first (warm, the repeats would take
-    about none: the first solve's active set is already optimal)."""
+    """H and the rows change every solve here; a DAQP workspace warm-started after such an
+    update took twice the iterations and could stop above Clarabel's optimum (see
+    :class:`agents.qp.backends.DenseBackend`): so every solve starts cold, and the same instance
+    again takes the same DAQP iterations each time after the first (warm, the repeats would
+    take about none: the first solve's active set is already optimal)."""
     model = model_for("dense", {"model": "first_order", "tau_s": 0.5}, "per_family")
     layer = layer_cls(model, 1)
     inst = localize(following_instance(model, gap_m=12.0, v0=15.0, leader_speed=8.0))

@@ -203,11 +203,14 @@ class DenseBackend:
     """The condensed QP (:class:`agents.qp.condense.Condensed`) solved by a persistent DAQP
     workspace: warm-started from the previous active set while H and the rows are constant (the
     speed-shaping MPC), cold (empty active set) when they change per solve (the AM layers and
-    the joint SCP). Warm-started after an H/A update, DAQP reported optimal at points up to
-    3e-4 (relative) above Clarabel's optimum on 23 of 808 AM layer QPs with ``per_family``
-    slacks (stop-line seed 0, the first 108 steps; singular H in the slack columns); cold, on
-    3 (at most 2e-6), with about as many DAQP iterations in all (20730 for 708 QPs against
-    20096 for 808).
+    the joint SCP). Measured on the AM layer QPs of `am-mpc` with ``per_family`` slacks
+    (singular H in the slack columns), each against a fresh Clarabel solve of the same data:
+    along a stop-line episode (seed 0, 400 steps) cold start took half the DAQP iterations
+    (26196 for 2641 QPs against 51269 for 2678 warm) with as few answers above Clarabel's
+    optimum by more than 1e-6 relative (3, at most 3e-5, against 5, at most 2e-5); along a
+    sequence with larger changes between consecutive QPs (the same episode advanced two env
+    steps per decision) warm-started DAQP reported optimal up to 3e-4 above the optimum on 23
+    of 808 QPs, cold on 3 (at most 2e-6).
 
     A solution is accepted only if DAQP reports optimal (exit flag 1; its primal tolerance
     holds for the condensed rows, which are the QP's inequality rows) and the rows the
