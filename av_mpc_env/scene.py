@@ -117,3 +117,27 @@ class SceneView:
     @property
     def n_lanes(self) -> int:
         return int(self.obs["lanes"].shape[0])
+
+
+#: The keys of a ``scene`` observation (see the table above).
+SCENE_KEYS = ("ego", "vehicles", "lanes", "stop_line", "task", "time")
+
+
+def require_scene_space(space: object, reader: str) -> None:
+    """Raise a ``ValueError`` that says what to do unless ``space`` holds a ``scene`` observation
+    (the ``scene`` Dict, or the ``both`` Dict with one under ``"scene"``).
+
+    Why: an agent that reads the scene would otherwise fail only at its first ``act``, with an
+    index error deep inside (the default observation is ``kinematics``, a Box).
+
+    :param reader: who needs it, for the message (e.g. the agent's name).
+    """
+    keys = getattr(space, "spaces", None)
+    if isinstance(keys, Mapping) and "scene" in keys:
+        keys = getattr(keys["scene"], "spaces", None)
+    if isinstance(keys, Mapping) and all(k in keys for k in SCENE_KEYS):
+        return
+    raise ValueError(
+        f"{reader} reads the 'scene' observation, but the env's observation space is {space}; make the env "
+        "with gym.make(env_id, config={'observation': {'type': 'scene'}}) (or 'both')"
+    )

@@ -62,7 +62,7 @@ from agents.base import AgentStats, action_scale_for
 from agents.lateral import steering_for_yaw_rate
 from agents.safety import EmergencyBrake
 from av_mpc_env.action_scale import ActionScale
-from av_mpc_env.scene import VEH, SceneView
+from av_mpc_env.scene import VEH, SceneView, require_scene_space
 
 
 class AMAgent:
@@ -99,6 +99,7 @@ class AMAgent:
         return fit
 
     def reset(self, observation_space: gym.Space, action_space: gym.Space, info: dict) -> None:
+        require_scene_space(observation_space, self.name)
         self.scale = action_scale_for(action_space, info)
         dt = float(info.get("dt_s", self.config.dt_s))
         self.decision_steps = max(1, int(round(dt / self.config.dt_s)))

@@ -24,6 +24,7 @@ from agents.base import AgentStats, action_scale_for
 from agents.lateral import lane_keeping_steering
 from av_mpc_env import SceneView
 from av_mpc_env.config import from_dict, spec
+from av_mpc_env.scene import require_scene_space
 
 
 @dataclass(frozen=True)
@@ -52,6 +53,7 @@ class FollowerAgent:
         self.name = name
 
     def reset(self, observation_space: gym.Space, action_space: gym.Space, info: dict[str, Any]) -> None:
+        require_scene_space(observation_space, self.name)
         self.scale = action_scale_for(action_space, info)
         self.returning = False
 

@@ -49,7 +49,7 @@ from agents.speed_shaping.mpc import MPCSolution, SpeedShapingMPC
 from agents.speed_shaping.reference import Reference, build_reference, time_grid
 from av_mpc_env.action_scale import ActionScale
 from av_mpc_env.config import from_dict
-from av_mpc_env.scene import SceneView
+from av_mpc_env.scene import SceneView, require_scene_space
 
 #: Tolerance when checking an old plan against the current limits [m] and [m/s].
 PLAN_TOL = 0.05
@@ -97,6 +97,7 @@ class SpeedShapingAgent:
 
     def reset(self, observation_space: gym.Space, action_space: gym.Space, info: dict) -> None:
         """Read the action scale and decision period from the reset ``info``; clear the stats."""
+        require_scene_space(observation_space, self.name)
         self.scale = action_scale_for(action_space, info)
         self.dt = float(info.get("dt_s", 0.1))
         self.lag = resolve_lag(self.cfg.actuator_model, self.cfg.sysid, info)  # identification, if asked

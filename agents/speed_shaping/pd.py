@@ -28,7 +28,7 @@ from agents.speed_shaping.config import PDConfig
 from agents.speed_shaping.reference import build_reference, time_grid
 from av_mpc_env.action_scale import ActionScale
 from av_mpc_env.config import from_dict
-from av_mpc_env.scene import SceneView
+from av_mpc_env.scene import SceneView, require_scene_space
 
 
 class PDAgent:
@@ -44,6 +44,7 @@ class PDAgent:
         self._e_prev: float | None = None
 
     def reset(self, observation_space: gym.Space, action_space: gym.Space, info: dict) -> None:
+        require_scene_space(observation_space, self.name)
         self.scale = action_scale_for(action_space, info)
         self.dt = float(info.get("dt_s", 0.1))
         self._e_prev = None
