@@ -23,6 +23,7 @@
     python benchmarks/am_vs_joint.py --stride 1 --out /tmp/am_vs_joint.json
     python benchmarks/am_vs_joint.py --init warm --velocity-trust 1 3 10   # joint's v_c trust region
     python benchmarks/am_vs_joint.py --init warm --backends clarabel dense --slacks per_step per_family
+    python benchmarks/am_vs_joint.py --init warm --backends dense --slacks per_family --am-max-iterations 1
 """
 
 from __future__ import annotations
@@ -85,8 +86,13 @@ def solve_all(problems: list[dict], init: str, stop_when_collision_free: bool = 
 
 
 def solve_combos(problems: list[dict], init: str, combos: dict[str, tuple[str, str]],
-                 stop_when_collision_free: bool = False, velocity_trust_mps: float | None = None) -> dict[str, list[dict]]:
-    """AM and joint for every (backend, slack structure) combo, interleaved per instance."""
+                 stop_when_collision_free: bool = False, velocity_trust_mps: float | None = None,
+                 am_max_iterations: int | None = None) -> dict[str, list[dict]]:
+    """AM and joint for every (backend, slack structure) combo, interleaved per instance.
+
+    :param am_max_iterations: AM's iteration cap (``iteration.max_iterations``; None: the
+        agent config's); the joint SCP keeps the config's.
+    """
     iteration: dict = {"stop_when_collision_free": stop_when_collision_free}
     if velocity_trust_mps is not None:  # the joint SCP's trust region on v_c (AM has none)
         iteration["velocity_trust_mps"] = velocity_trust_mps
@@ -94,7 +100,11 @@ def solve_combos(problems: list[dict], init: str, combos: dict[str, tuple[str, s
     for label, (backend, slack) in combos.items():
         config = dict(AGENT_CONFIG, iteration=dict(iteration, backend=backend), slack_structure=slack)
         model = MotionModel(load_am_config(config))
-        solvers[label] = (model, AlternatingMinimization(model), JointSCP(model))
+        am_model = model
+        if am_max_iterations is not None:
+            am_iteration = dict(config["iteration"], max_iterations=am_max_iterations)
+            am_model = MotionModel(load_am_config(dict(config, iteration=am_iteration)))
+        solvers[label] = (model, AlternatingMinimization(am_model), JointSCP(model))
     warm = problems[0]
     for _model, am, joint in solvers.values():  # first solves include the set-up: not timed
         am.solve(warm["instance"], warm["guess"])
@@ -252,6 +262,9 @@ def main() -> None:
                         help="QP backends to compare (clarabel, piqp, dense, dense+clarabel); clarabel is the reference")
     parser.add_argument("--slacks", nargs="+", default=["per_step", "per_family"], choices=("per_step", "per_family"),
                         help="slack structures to compare")
+    parser.add_argument("--am-max-iterations", type=int, default=None,
+                        help="cap AM's iterations (one angular + one velocity QP each; the joint keeps its cap): "
+                             "what fewer QPs per step buy and cost")
     parser.add_argument("--out", type=Path, default=Path("/tmp/am_vs_joint.json"))
     args = parser.parse_args()
     if args.problems is not None:
@@ -263,12 +276,12 @@ def main() -> None:
     if args.save_problems is not None:
         args.save_problems.write_bytes(pickle.dumps(problems))
     report = {"problems": len(problems), "stride": args.stride, "seeds": args.seeds,
-              "stop_when_collision_free": args.stop_when_collision_free}
+              "stop_when_collision_free": args.stop_when_collision_free, "am_max_iterations": args.am_max_iterations}
     inits = ("warm", "cold") if args.init == "both" else (args.init,)
     backends = ["clarabel"] + [b for b in args.backends if b != "clarabel"]  # the reference first
     combos = {f"{b} / {sl}": (b, sl) for sl in args.slacks for b in backends}
     for init, trust in ((i, t) for t in args.velocity_trust for i in inits):
-        all_rows = solve_combos(problems, init, combos, args.stop_when_collision_free, trust)
+        all_rows = solve_combos(problems, init, combos, args.stop_when_collision_free, trust, args.am_max_iterations)
         for label, rows in all_rows.items():
             key = init if trust is None else f"{init}, joint velocity trust {trust:g} m/s"
             key = key if len(combos) == 1 else f"{key}, {label}"
