@@ -105,10 +105,13 @@ def solve_combos(problems: list[dict], init: str, combos: dict[str, tuple[str, s
             am_iteration = dict(config["iteration"], max_iterations=am_max_iterations)
             am_model = MotionModel(load_am_config(dict(config, iteration=am_iteration)))
         solvers[label] = (model, AlternatingMinimization(am_model), JointSCP(model))
-    warm = problems[0]
-    for _model, am, joint in solvers.values():  # first solves include the set-up: not timed
-        am.solve(warm["instance"], warm["guess"])
-        joint.solve(warm["instance"], warm["guess"])
+    # First solves include the set-up (a layer per number of present obstacles, CVXPY's
+    # canonicalization: seconds): one untimed solve per obstacle count in the recording.
+    by_count = {int(np.count_nonzero(p["instance"].obstacles.present)): p for p in problems}
+    for _model, am, joint in solvers.values():
+        for warm in by_count.values():
+            am.solve(warm["instance"], warm["guess"])
+            joint.solve(warm["instance"], warm["guess"])
     rows: dict[str, list[dict]] = {label: [] for label in combos}
     for p in problems:
         inst = p["instance"]
