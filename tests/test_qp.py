@@ -183,3 +183,11 @@ def test_bad_inputs_are_clear_errors():
     y = cp.Variable()
     with pytest.raises(ValueError, match="DPP"):
         AffineQPData(cp.Problem(cp.Minimize(p * p * y * y), [y >= 1]), [p])
+
+
+def test_a_missing_solver_package_is_an_import_error_that_says_how_to_install_it() -> None:
+    from agents.qp.backends import _import_solver
+
+    with pytest.raises(ImportError, match=r"needs the Python package 'no_such_qp_solver'.*pip install it.*clarabel"):
+        _import_solver("no_such_qp_solver", "pip install it")
+    assert _import_solver("daqp", "pip install daqp").__name__ == "daqp"  # a core dependency

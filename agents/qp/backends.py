@@ -16,6 +16,7 @@ and its own solver time (set-up/update + solve) [s].
 
 from __future__ import annotations
 
+import importlib
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -54,6 +55,17 @@ class BackendResult:
     iterations: int
     solver_time_s: float
     retried: bool = False
+
+
+def _import_solver(module: str, install: str) -> Any:
+    """Import a backend's solver module, or raise an ImportError that says how to install it."""
+    try:
+        return importlib.import_module(module)
+    except ImportError as exc:
+        raise ImportError(
+            f"the {module!r} QP backend needs the Python package {module!r}, which is not installed: {install} "
+            "(or choose another backend in the agent config, e.g. clarabel)"
+        ) from exc
 
 
 def _floats(values: np.ndarray) -> list[float]:
@@ -144,9 +156,7 @@ class PiqpBackend:
     name = "piqp"
 
     def __init__(self, qp: AffineQPData) -> None:
-        import piqp  # noqa: PLC0415 - optional solver (the solvers extra)
-
-        self._piqp = piqp
+        self._piqp = _import_solver("piqp", 'pip install "av-mpc[solvers]"')
         self.qp = qp
         self._solver: Any = None  # a piqp.SparseSolver (untyped), built on the first solve
 
@@ -181,17 +191,15 @@ class PiqpBackend:
 
 
 def _one_blas_thread() -> None:
-    """Limit BLAS to one thread in this process (``threadpoolctl``, extra ``solvers``).
+    """Limit BLAS to one thread in this process (``threadpoolctl``, a dependency).
 
     Why: condensing a QP with parameter-dependent matrices costs a few dense products of
     size ~100 x 250 per solve; OpenBLAS runs these multithreaded, which on a shared 2-core
     machine made them 5-30x slower than one thread (measured: the joint SCP step 858 ms vs
     91 ms). One thread is also what the evaluation's one-episode-per-process workers want.
     """
-    try:
-        from threadpoolctl import threadpool_limits  # noqa: PLC0415 - optional (the solvers extra)
-    except ImportError:  # optional: without it BLAS keeps its default
-        return
+    from threadpoolctl import threadpool_limits  # noqa: PLC0415 - only the dense backend needs it
+
     threadpool_limits(1, user_api="blas")
 
 
@@ -234,9 +242,7 @@ class DenseBackend:
         settings: dict | None = None,
         state_map: StateMapFactory | None = None,
     ) -> None:
-        import daqp  # noqa: PLC0415 - optional solver (the solvers extra)
-
-        self._daqp = daqp
+        self._daqp = _import_solver("daqp", 'pip install daqp')
         self.qp = qp
         self.condensed: Condensed | ParametricCondensed = Condensed(qp, eliminate)
         if not self.condensed.constant:
