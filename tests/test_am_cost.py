@@ -85,11 +85,12 @@ def test_qp_objective_equals_numpy_cost_up_to_a_constant(layer_cls, actuator):
         assert np.ptp(offsets) <= 1e-7 * scale, offsets
 
 
+@pytest.mark.parametrize("slack", ["per_family", "per_block"])
 @pytest.mark.parametrize("layer_cls", [AngularLayer, VelocityLayer, JointLayer])
-def test_per_family_objective_equals_numpy_cost_without_violations(layer_cls):
-    """With one slack per family (weight N) the objective still equals J up to a constant
-    where no constraint needs a slack."""
-    model = MotionModel(load_am_config({"slack_structure": "per_family"}))
+def test_per_family_objective_equals_numpy_cost_without_violations(layer_cls, slack):
+    """With one slack per family (weight N), or per family and block (weight = the block's
+    length), the objective still equals J up to a constant where no constraint needs a slack."""
+    model = MotionModel(load_am_config({"slack_structure": slack, "slack_blocks": 7}))
     layer = layer_cls(model, 1)
     rng = np.random.default_rng(3)
     inst = localize(free_road_instance(model, v0=rng.uniform(5, 20)))

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from agents.am_mpc.config import load_am_config
+from agents.am_mpc.config import ConfigError, load_am_config
 from agents.am_mpc.joint import JointLayer
 from agents.am_mpc.layers import AngularLayer, VelocityLayer, localize
 from agents.am_mpc.model import MotionModel
@@ -80,3 +80,41 @@ def test_dense_layer_qps_start_from_an_empty_active_set(layer_cls):
     assert second.qp_iterations > 1
     assert third.qp_iterations == second.qp_iterations
     np.testing.assert_allclose(third.v_c, first.v_c, atol=1e-9)
+
+
+def test_per_block_slacks_keep_a_far_violation_out_of_the_near_rows():
+    """A leader stopped close ahead in the ego's lane and a fast ego: with the velocity fixed by
+    the angular layer and no room to swerve (corridor = the lane), a violation late in the
+    horizon is forced. One slack per family (per_family) then relaxes every step's row by the
+    same amount, the first steps' included; per_block keeps the first block's slack at zero
+    and gives each block its own slack; per_block on dense has N + 3 * blocks variables and
+    reaches Clarabel's optimum."""
+    actuator = {"model": "first_order", "tau_s": 0.5}
+    cfg = {"horizon": 20, "actuator": actuator, "slack_blocks": 4, "iteration": {"backend": "clarabel"}}
+    inst = following_instance(MotionModel(load_am_config(cfg)), gap_m=30.0, v0=15.0, leader_speed=0.0)
+    inst = localize(type(inst)(**{**inst.__dict__, "y_min": inst.y0 - 0.2, "y_max": inst.y0 + 0.2}))
+    slacks = {}
+    for slack in ("per_family", "per_block"):
+        model = MotionModel(load_am_config({**cfg, "slack_structure": slack}))
+        layer = AngularLayer(model, 1)
+        guess = model.rollout(inst, np.full(model.N, 15.0), np.zeros(model.N))  # no braking
+        assert layer.solve(inst, guess, model.config.iteration.heading_trust_rad).ok
+        sol = layer._solve()  # the same QP again, for its primal vector
+        slacks[slack] = sol.z[layer.solver.data.columns(layer.s)]
+    assert slacks["per_family"].shape == (1,) and slacks["per_family"][0] > 0.1  # every row relaxed by it
+    assert slacks["per_block"].shape == (4,)
+    assert np.all(slacks["per_block"][:2] <= 1e-6) and slacks["per_block"][-1] > 0.1
+    dense_model = MotionModel(load_am_config({**cfg, "slack_structure": "per_block", "iteration": {"backend": "dense"}}))
+    dense = AngularLayer(dense_model, 1)
+    assert dense.solver.backends[0].condensed.n_variables == dense_model.N + 3 * 4
+    guess = dense_model.rollout(inst, np.full(dense_model.N, 15.0), np.zeros(dense_model.N))
+    a = dense.solve(inst, guess, dense_model.config.iteration.heading_trust_rad)
+    b = AngularLayer(MotionModel(load_am_config({**cfg, "slack_structure": "per_block"})), 1).solve(
+        inst, guess, dense_model.config.iteration.heading_trust_rad)
+    assert a.ok and b.ok and a.objective == pytest.approx(b.objective, rel=1e-6, abs=1e-6)
+
+
+def test_slack_blocks_beyond_the_horizon_is_a_config_error():
+    with pytest.raises(ConfigError, match=r"slack_blocks: 30 blocks for a horizon of 20 steps; allowed 1..20"):
+        load_am_config({"horizon": 20, "slack_structure": "per_block", "slack_blocks": 30})
+    assert load_am_config({"horizon": 20, "slack_structure": "per_block", "slack_blocks": 3}).slack_block_lengths() == (7, 7, 6)

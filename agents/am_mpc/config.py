@@ -179,9 +179,15 @@ class AMConfig:
     horizon: int = spec(50, lo=2, hi=200, doc="[paper] N")
     slack_structure: str = spec(
         "per_step",
-        choices=("per_step", "per_family"),
+        choices=("per_step", "per_family", "per_block"),
         doc="[paper] per_step: one collision / road / stop slack per step; [ours] per_family: one "
-        "per family over the horizon, weighted by N (a condensed layer QP has N + 3 variables)",
+        "per family over the horizon, weighted by N (a condensed layer QP has N + 3 variables); "
+        "[ours] per_block: one per family and block of horizon steps (slack_blocks blocks, each "
+        "weighted by its length: N + 3 slack_blocks variables), so that a violation far ahead "
+        "does not relax the near rows",
+    )
+    slack_blocks: int = spec(
+        5, lo=1, hi=200, doc="[ours] horizon blocks of slack_structure per_block (at most the horizon)"
     )
     actuator: AMActuatorModelConfig = field(default_factory=AMActuatorModelConfig)
     limits: LimitsConfig = field(default_factory=LimitsConfig)
@@ -195,6 +201,19 @@ class AMConfig:
     def validate(self, where: str) -> None:
         if self.actuator.dead_time_s >= self.horizon * self.dt_s:
             raise ConfigError(f"{where}.actuator.dead_time_s: must be shorter than the horizon")
+        if self.slack_structure == "per_block" and self.slack_blocks > self.horizon:
+            raise ConfigError(
+                f"{where}.slack_blocks: {self.slack_blocks} blocks for a horizon of {self.horizon} steps; "
+                f"allowed 1..{self.horizon}"
+            )
+
+    def slack_block_lengths(self) -> tuple[int, ...]:
+        """Horizon steps per slack variable of each family, in step order (sum = horizon):
+        N ones (per_step), (N,) (per_family), or ``slack_blocks`` near-equal blocks, the
+        longer ones first (per_block)."""
+        n = {"per_step": self.horizon, "per_family": 1}.get(self.slack_structure, self.slack_blocks)
+        short, extra = divmod(self.horizon, n)
+        return tuple(short + (1 if b < extra else 0) for b in range(n))
 
 
 def load_am_config(data: dict[str, Any] | AMConfig | None, where: str = "am-mpc config") -> AMConfig:

@@ -241,8 +241,10 @@ class _Layer:
         self.x = cp.Variable(N + 1, name="x")
         self.y = cp.Variable(N + 1, name="y")
         # collision slack s_theta / s_v, road and stop-line slacks: per step (the paper's
-        # s(t_i)), or one per family over the horizon (``slack_structure: per_family``)
-        n_s = N if cfg.slack_structure == "per_step" else 1
+        # s(t_i)), one per family over the horizon (``per_family``) or per block of steps
+        # (``per_block``); each slack stands for the equal per-step slacks of its steps
+        self._slack_lengths = np.array(cfg.slack_block_lengths(), dtype=float)
+        n_s = len(self._slack_lengths)
         self.s = cp.Variable(n_s, name="s")
         self.s_road = cp.Variable(n_s, name="s_road")
         self.s_stop = cp.Variable(n_s, name="s_stop")
@@ -287,8 +289,13 @@ class _Layer:
         raise NotImplementedError
 
     def _per_step(self, slack: cp.Variable) -> cp.Expression:
-        """The slack of steps 1..N (N,): the variable itself, or its one entry repeated."""
-        return slack if slack.size == self.N else cp.hstack([slack] * self.N)
+        """The slack of steps 1..N (N,): the variable itself, or each block's entry repeated
+        over its steps."""
+        if slack.size == self.N:
+            return slack
+        if slack.size == 1:
+            return cp.hstack([slack] * self.N)
+        return cp.hstack([slack[b] for b, n in enumerate(self._slack_lengths.astype(int)) for _ in range(n)])
 
     def _shared_constraints(self) -> list:
         x1, y1 = self.x[1:], self.y[1:]
@@ -425,12 +432,11 @@ class _Layer:
             cost.form(var, term.hessian())
             if term.target is not None:
                 cost.linear(getattr(self, _TARGET_PARAMETERS[term.target]) * (term.gradient() @ var))
-        # one slack per family stands for N equal per-step slacks: weight N (as the
-        # speed-shaping constant slack)
-        k = 1.0 if self.s.size == self.N else float(self.N)
+        # a slack of a block stands for its steps' equal per-step slacks: weight = the block's
+        # length (N for per_family, as the speed-shaping constant slack; 1 per step)
         for slack in SLACK_TERMS:
-            weight = k * getattr(self.w, slack.weight)
-            cost.linear(weight * sum(cp.sum(getattr(self, name)) for name in slack.slacks))
+            weight = getattr(self.w, slack.weight) * self._slack_lengths
+            cost.linear(sum(weight @ getattr(self, name) for name in slack.slacks))
         return cost.expression()
 
     def _set_shared(self, inst: Instance, x_hat: np.ndarray, y_hat: np.ndarray) -> None:

@@ -7,6 +7,8 @@ method: joint              # joint SCP baseline: v_c and theta_dd together
 dt_s: 0.1                  # [paper] MPC step [s]
 horizon: 50                # [paper] N
 slack_structure: per_step  # per_step [paper] | per_family [ours]: one slack per family over the horizon
+                           # | per_block [ours]: one per family and block of slack_blocks steps
+slack_blocks: 5            # blocks of per_block (10 steps = 1 s each at N = 50)
 actuator:
   model: identified        # none | first_order | identified (fit tau, dead time at first reset)
   tau_s: 0.5               # used by first_order, and by identified when no env is available
