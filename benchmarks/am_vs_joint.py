@@ -263,7 +263,7 @@ def main() -> None:
                         help="joint SCP trust region(s) on v_c [m/s] (default: the agent config's 3.0)")
     parser.add_argument("--backends", nargs="+", default=["clarabel", "piqp", "dense"],
                         help="QP backends to compare (clarabel, piqp, dense, dense+clarabel); clarabel is the reference")
-    parser.add_argument("--slacks", nargs="+", default=["per_step", "per_family"], choices=("per_step", "per_family"),
+    parser.add_argument("--slacks", nargs="+", default=["per_step", "per_family"], choices=("per_step", "per_family", "per_block"),
                         help="slack structures to compare")
     parser.add_argument("--am-max-iterations", type=int, default=None,
                         help="cap AM's iterations (one angular + one velocity QP each; the joint keeps its cap): "
