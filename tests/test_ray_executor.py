@@ -128,21 +128,30 @@ def test_losing_a_worker_node_mid_run_still_records_every_row_once(cluster, tmp_
     args = ["evaluate", "--experiment", str(exp), *QUIET]
     doomed = cluster.add_node(num_cpus=1, node_ip_address=LOOPBACK)
     out = tmp_path / "ray"
-    removed = threading.Event()
+    removed, finished = threading.Event(), threading.Event()
+    errors: list[BaseException] = []
 
     def remove_after_two_rows() -> None:
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline:
-            if (out / "episodes.csv").exists() and len(_rows(out)) >= 2:
-                cluster.remove_node(doomed, allow_graceful=False)
-                removed.set()
-                return
-            time.sleep(0.05)
+        # no deadline of its own: on a loaded machine the run may take minutes to its second row
+        # (a fixed 60 s made the test flaky); it stops when the run has returned
+        try:
+            while not finished.is_set():
+                if (out / "episodes.csv").exists() and len(_rows(out)) >= 2:
+                    cluster.remove_node(doomed, allow_graceful=False)
+                    removed.set()
+                    return
+                time.sleep(0.05)
+        except BaseException as exc:  # noqa: BLE001 - reported by the test below, not lost in the thread
+            errors.append(exc)
 
     remover = threading.Thread(target=remove_after_two_rows, daemon=True)
     remover.start()
-    assert main([*args, "--executor", "ray", "--ray-address", cluster.address, "--out", str(out)]) == 0
+    try:
+        assert main([*args, "--executor", "ray", "--ray-address", cluster.address, "--out", str(out)]) == 0
+    finally:
+        finished.set()
     remover.join(timeout=30)
+    assert not errors, errors
     assert removed.is_set()
     assert main([*args, "--out", str(tmp_path / "seq")]) == 0
     rows = _rows(out)
