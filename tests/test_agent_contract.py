@@ -74,7 +74,7 @@ def test_agents_names_are_unique_and_do_not_shadow_env_names() -> None:
 def test_scene_agents_refuse_another_observation_at_reset_saying_what_to_do(obs_type: str) -> None:
     env = gym.make("av_mpc_env/cut-in-v0", config={"observation": {"type": obs_type}})
     _obs, info = env.reset(seed=0)
-    scene_agents = [a for a in map(make_agent, ["idm", "pd", "speed-shaping-mpc", "mpc-no-penalty", "am-mpc", "joint-mpc"])]
+    scene_agents = [make_agent(n) for n in ["idm", "pd", "speed-shaping-mpc", "mpc-no-penalty", "am-mpc", "joint-mpc"]]
     assert all(a.observation == "scene" for a in scene_agents)
     for agent in scene_agents:
         with pytest.raises(ValueError, match=r"reads the 'scene' observation.*config=\{'observation': \{'type': 'scene'\}\}"):

@@ -243,7 +243,7 @@ class _Layer:
         # collision slack s_theta / s_v, road and stop-line slacks: per step (the paper's
         # s(t_i)), one per family over the horizon (``per_family``) or per block of steps
         # (``per_block``); each slack stands for the equal per-step slacks of its steps
-        self._slack_lengths = np.array(cfg.slack_block_lengths(), dtype=float)
+        self._slack_lengths = cfg.slack_block_lengths()  # steps per slack, in step order
         n_s = len(self._slack_lengths)
         self.s = cp.Variable(n_s, name="s")
         self.s_road = cp.Variable(n_s, name="s_road")
@@ -293,9 +293,9 @@ class _Layer:
         over its steps."""
         if slack.size == self.N:
             return slack
-        if slack.size == 1:
+        if slack.size == 1:  # per_family, canonicalized as before per_block existed (same QP data)
             return cp.hstack([slack] * self.N)
-        return cp.hstack([slack[b] for b, n in enumerate(self._slack_lengths.astype(int)) for _ in range(n)])
+        return cp.hstack([slack[b] for b, n in enumerate(self._slack_lengths) for _ in range(n)])
 
     def _shared_constraints(self) -> list:
         x1, y1 = self.x[1:], self.y[1:]
@@ -435,7 +435,7 @@ class _Layer:
         # a slack of a block stands for its steps' equal per-step slacks: weight = the block's
         # length (N for per_family, as the speed-shaping constant slack; 1 per step)
         for slack in SLACK_TERMS:
-            weight = getattr(self.w, slack.weight) * self._slack_lengths
+            weight = getattr(self.w, slack.weight) * np.asarray(self._slack_lengths, dtype=float)
             cost.linear(sum(weight @ getattr(self, name) for name in slack.slacks))
         return cost.expression()
 
