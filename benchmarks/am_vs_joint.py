@@ -18,6 +18,9 @@
    side in one run, interleaved per instance: AM and joint median time per MPC step, the
    speed-up, the cost gap, and the same-optimum check against Clarabel with the same slack
    structure (final J within 1e-6 relative, or max |du| <= 1e-4 over v_c and theta_dd).
+   "lib": the time inside the solver library's own calls (Clarabel's, PIQP's or DAQP's
+   update and solve, compiled code) per MPC step, median: the step with the condensing and
+   every line of Python around the QPs compiled away would cost at least this.
 
     python benchmarks/am_vs_joint.py                # ~2-4 min on 2 cores
     python benchmarks/am_vs_joint.py --stride 1 --out /tmp/am_vs_joint.json
@@ -124,6 +127,7 @@ def solve_combos(problems: list[dict], init: str, combos: dict[str, tuple[str, s
                 row[f"{name}_ms"] = (time.perf_counter() - t0) * 1e3
                 row[f"{name}_cpu_ms"] = (time.process_time() - c0) * 1e3  # robust to a loaded machine
                 row[f"{name}_qp_ms"] = info.qp_time_s * 1e3  # inside the QP backends only
+                row[f"{name}_native_ms"] = info.qp_native_time_s * 1e3  # inside the solver libraries' calls
                 row[f"{name}_ok"] = info.ok
                 row[f"{name}_iterations"] = info.iterations
                 row[f"{name}_qp_solves"] = info.qp_solves
@@ -163,6 +167,10 @@ def summarize(rows: list[dict]) -> dict:
             "solve_ms_mean": float(ms.mean()),
             "qp_ms_median": float(np.median([r[f"{name}_qp_ms"] for r in ok])),
             "qp_ms_mean": float(np.mean([r[f"{name}_qp_ms"] for r in ok])),
+            # inside the solver library's own (compiled) calls only: what the step would cost
+            # with the condensing and all Python around the QPs compiled away
+            "native_ms_median": float(np.median([r[f"{name}_native_ms"] for r in ok])),
+            "native_ms_mean": float(np.mean([r[f"{name}_native_ms"] for r in ok])),
             # mean time of one QP: total solver time / total QPs
             "ms_per_qp": float(sum(r[f"{name}_qp_ms"] for r in ok) / sum(r[f"{name}_qp_solves"] for r in ok)),
             "iterations_mean": float(np.mean([r[f"{name}_iterations"] for r in ok])),
@@ -189,6 +197,8 @@ def summarize(rows: list[dict]) -> dict:
     # The QP solver's share alone (no Python around the QPs): what AM's structure can change.
     am, jt = out["am"], out["joint"]
     out["speedup_qp_only_mean"] = jt["qp_ms_mean"] / am["qp_ms_mean"]
+    out["speedup_native_mean"] = jt["native_ms_mean"] / am["native_ms_mean"]
+    out["speedup_native_median"] = jt["native_ms_median"] / am["native_ms_median"]
     out["layer_vs_joint_qp_time"] = am["ms_per_qp"] / jt["ms_per_qp"]
     # QPs per step AM could afford, at its measured time per QP, to spend half the joint's
     # solver time; AM needs at least 2 (one per layer), the joint at least 1.
@@ -220,6 +230,10 @@ def print_summary(key: str, s: dict) -> None:
     print(f"inside the QP backend only: AM {s['am']['qp_ms_mean']:.1f} ms/step ({s['am']['ms_per_qp']:.2f} ms per layer QP), "
           f"joint {s['joint']['qp_ms_mean']:.1f} ms/step ({s['joint']['ms_per_qp']:.2f} ms per QP): "
           f"joint/AM {s['speedup_qp_only_mean']:.2f}x; a layer QP costs {s['layer_vs_joint_qp_time']:.2f} of a joint QP")
+    print(f"inside the solver library's calls only: AM median {s['am']['native_ms_median']:.2f} ms/step "
+          f"(mean {s['am']['native_ms_mean']:.2f}), joint median {s['joint']['native_ms_median']:.2f} "
+          f"(mean {s['joint']['native_ms_mean']:.2f}): joint/AM {s['speedup_native_median']:.2f}x median, "
+          f"{s['speedup_native_mean']:.2f}x mean")
     print(f"  for 2x on solver time alone AM could afford {s['am_qp_budget_for_2x']:.2f} QPs per step "
           f"(it needs >= 2, one per layer; it used {s['am']['qp_solves_mean']:.2f})")
     g = s["cost_gap_am_vs_joint"]
@@ -239,7 +253,7 @@ def print_table(report: dict, init: str, trust: float | None, combos: dict) -> N
     base = init if trust is None else f"{init}, joint velocity trust {trust:g} m/s"
     print(f"\n== side by side, init {base}: median ms per MPC step; same = same optimum as Clarabel")
     print(f"{'backend / slack':<28s}{'AM ms':>8s}{'joint ms':>9s}{'joint/AM':>9s}{'AM QP ms':>9s}{'jt QP ms':>9s}"
-          f"{'AM QPs':>7s}{'jt QPs':>7s}{'<=1 %':>7s}{'AM same':>8s}{'jt same':>8s}")
+          f"{'AM QPs':>7s}{'jt QPs':>7s}{'<=1 %':>7s}{'AM same':>8s}{'jt same':>8s}{'AM lib ms':>10s}{'lib jt/AM':>10s}")
     for label in combos:
         s = report[f"{base}, {label}"]
         same = s["same_optimum_as_clarabel"]
@@ -247,7 +261,8 @@ def print_table(report: dict, init: str, trust: float | None, combos: dict) -> N
               f"{s['speedup_median']:9.2f}{s['am']['ms_per_qp']:9.2f}{s['joint']['ms_per_qp']:9.2f}"
               f"{s['am']['qp_solves_mean']:7.2f}{s['joint']['qp_solves_mean']:7.2f}"
               f"{100 * s['cost_gap_am_vs_joint']['share_within_1pct_or_better']:6.0f}%"
-              f"{100 * same['am']:7.0f}%{100 * same['joint']:7.0f}%")
+              f"{100 * same['am']:7.0f}%{100 * same['joint']:7.0f}%"
+              f"{s['am']['native_ms_median']:10.2f}{s['speedup_native_median']:10.2f}")
 
 
 def main() -> None:

@@ -246,8 +246,9 @@ def test_compact_rows_give_the_same_optimum_with_fewer_rows(model, layer_cls):
 
 @pytest.mark.parametrize("method", ["am", "joint"])
 def test_solve_info_counts_every_qp_and_its_solver_time(model, method):
-    """qp_solves counts each layer / SCP QP, and qp_time_s (inside Clarabel) is part of the
-    solve's wall time: the AM-vs-joint benchmark's per-QP comparison relies on both."""
+    """qp_solves counts each layer / SCP QP, and qp_time_s (inside the QP backend) is part of
+    the solve's wall time, qp_native_time_s (inside Clarabel's own calls) part of that: the
+    AM-vs-joint benchmark's per-QP comparison relies on all three."""
     solver = AlternatingMinimization(model) if method == "am" else JointSCP(model)
     inst = lane_change_instance(model, rear_gap_m=40.0)
     solver.solve(inst, model.lane_following_plan(inst))  # first solve: Clarabel set-up
@@ -256,7 +257,7 @@ def test_solve_info_counts_every_qp_and_its_solver_time(model, method):
     per_iteration = 2 if method == "am" else 1
     assert per_iteration * info.iterations <= info.qp_solves <= per_iteration * info.iterations + 1
     assert info.qp_iterations >= info.qp_solves  # Clarabel takes >= 1 iteration per QP
-    assert 0.0 < info.qp_time_s < info.solve_time_s
+    assert 0.0 < info.qp_native_time_s < info.qp_time_s < info.solve_time_s
 
 
 def test_collision_row_keeps_the_ego_on_its_side_of_a_stopping_leader():

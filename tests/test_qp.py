@@ -82,6 +82,8 @@ def test_backends_reach_the_cvxpy_optimum(chain, parametric_A, with_states):
         assert sol.objective == pytest.approx(prob.value, rel=1e-6, abs=1e-6)
         assert np.allclose(sol.values["u"], out["u"].value, atol=1e-4)
         assert np.allclose(sol.values["v"], out["v"].value, atol=1e-4)
+        # the solver library's own calls are a part of the backend's time
+        assert 0.0 < sol.native_time_s <= sol.solver_time_s <= sol.time_s
     assert qp.stats.solves == 4 and qp.stats.failures == 0 and qp.stats.fallbacks == 0
 
 

@@ -104,8 +104,10 @@ class SolveInfo:
     :param qp_solves: number of QPs solved; :param qp_iterations: total Clarabel iterations.
     :param cost: final J on the true model; :param costs: J after every layer / step.
     :param solver_retries: QPs re-solved on a rebuilt Clarabel solver after a failed attempt.
-    :param qp_time_s: time inside the QP solver, summed over the QPs [s] (``solve_time_s``
+    :param qp_time_s: time inside the QP backends, summed over the QPs [s] (``solve_time_s``
         minus this is the Python around the QPs: parameter values, rollouts, costs).
+    :param qp_native_time_s: the part of ``qp_time_s`` inside the solver libraries' own calls
+        [s] (the rest: the backends' data handling, e.g. the dense backend's condensing).
     :param early_stop: a QP failed after at least one completed iteration and the solve
         returned the last completed iterate instead of failing (``ok`` stays true).
     """
@@ -119,6 +121,7 @@ class SolveInfo:
     costs: list[float] = field(default_factory=list)
     solve_time_s: float = 0.0
     qp_time_s: float = 0.0
+    qp_native_time_s: float = 0.0
     solver_retries: int = 0
     early_stop: bool = False
 
@@ -127,6 +130,7 @@ class SolveInfo:
         self.qp_solves += 1
         self.qp_iterations += r.qp_iterations
         self.qp_time_s += r.solver_time_s
+        self.qp_native_time_s += r.native_time_s
         self.solver_retries += int(r.retried)
 
     def fail(self, status: str) -> None:

@@ -192,7 +192,8 @@ class LayerResult:
 
     ``retried``: the QP was re-solved on a rebuilt Clarabel solver after a failed first
     attempt (:class:`agents.qp.backends.ClarabelBackend`). ``solver_time_s``: time spent
-    inside the QP backends [s] (:attr:`agents.qp.QPSolution.solver_time_s`).
+    inside the QP backends [s] (:attr:`agents.qp.QPSolution.solver_time_s`); ``native_time_s``:
+    the part of it inside the solver libraries' calls [s].
     """
 
     ok: bool
@@ -203,14 +204,16 @@ class LayerResult:
     qp_iterations: int
     retried: bool = False
     solver_time_s: float = 0.0
+    native_time_s: float = 0.0
 
     @classmethod
     def of(cls, r: QPSolution, v_c: Callable[[], np.ndarray], theta_dd: Callable[[], np.ndarray]) -> LayerResult:
         """The layer result of QP solve ``r``; the controls are read (``v_c()``,
         ``theta_dd()``) only if the solve succeeded."""
         if not r.ok:
-            return cls(False, r.status, np.inf, None, None, r.iterations, r.retried, r.solver_time_s)
-        return cls(True, r.status, r.objective, v_c(), theta_dd(), r.iterations, r.retried, r.solver_time_s)
+            return cls(False, r.status, np.inf, None, None, r.iterations, r.retried, r.solver_time_s, r.native_time_s)
+        return cls(True, r.status, r.objective, v_c(), theta_dd(), r.iterations, r.retried, r.solver_time_s,
+                   r.native_time_s)
 
 
 class _Layer:

@@ -10,8 +10,9 @@
   dense active-set solver, whose workspace persists so every solve starts from the previous
   active set (warm start). See :mod:`agents.qp.condense`.
 
-Every backend returns ``z`` in the variable order of the conic program (:mod:`agents.qp.data`)
-and its own solver time (set-up/update + solve) [s].
+Every backend returns ``z`` in the variable order of the conic program (:mod:`agents.qp.data`),
+its own time (data handling, condensing, checks, and the solver) [s], and the part of it inside
+the solver library's own calls (``native_time_s``: compiled code, set-up/update + solve) [s].
 """
 
 from __future__ import annotations
@@ -47,7 +48,8 @@ def parse_chain(name: str) -> tuple[str, ...]:
 
 @dataclass
 class BackendResult:
-    """One backend solve: primal ``z`` (n,) or None, status, iterations, solver time [s]."""
+    """One backend solve: primal ``z`` (n,) or None, status, iterations, the backend's time [s]
+    and the part of it inside the solver library's calls (``native_time_s``) [s]."""
 
     z: np.ndarray | None
     ok: bool
@@ -55,6 +57,7 @@ class BackendResult:
     iterations: int
     solver_time_s: float
     retried: bool = False
+    native_time_s: float = 0.0
 
 
 def _import_solver(module: str, install: str) -> Any:
@@ -106,9 +109,12 @@ class ClarabelBackend:
 
     def _attempt(self, data: QPData) -> BackendResult:
         t0 = time.perf_counter()
+        native = 0.0
         try:
             if self._solver is None:
+                t_lib = time.perf_counter()
                 self._build(data)
+                native += time.perf_counter() - t_lib
             else:
                 # as lists: the binding converts a list about twice as fast as an ndarray
                 # (a layer QP's update 0.55 -> 0.27 ms CPU); the same float64 values
@@ -120,11 +126,15 @@ class ClarabelBackend:
                 ):
                     kw["P"] = _floats(data.P_data)
                     self._P_data = data.P_data
+                t_lib = time.perf_counter()
                 self._solver.update(**kw)
+                native += time.perf_counter() - t_lib
+            t_lib = time.perf_counter()
             sol = self._solver.solve()
+            native += time.perf_counter() - t_lib
         except Exception as exc:  # noqa: BLE001 - a Clarabel panic: rebuild next time, never raise
             self._solver = None
-            return BackendResult(None, False, f"error: {exc}", 0, time.perf_counter() - t0)
+            return BackendResult(None, False, f"error: {exc}", 0, time.perf_counter() - t0, native_time_s=native)
         z = np.asarray(sol.x, float)
         ok = sol.status in self._ok and bool(np.all(np.isfinite(z)))
         return BackendResult(
@@ -133,6 +143,7 @@ class ClarabelBackend:
             str(sol.status),
             int(sol.iterations),
             time.perf_counter() - t0,
+            native_time_s=native,
         )
 
     def solve(self, data: QPData) -> BackendResult:
@@ -145,6 +156,7 @@ class ClarabelBackend:
         retry = self._attempt(data)
         retry.iterations += res.iterations
         retry.solver_time_s += res.solver_time_s
+        retry.native_time_s += res.native_time_s
         retry.retried = True
         self.retry_successes += int(retry.ok)
         return retry
@@ -169,9 +181,11 @@ class PiqpBackend:
     def solve(self, data: QPData) -> BackendResult:
         t0 = time.perf_counter()
         ne = self.qp.n_eq
+        t_lib = t0
         try:
             if self._solver is None or not (self.qp.A_constant and self.qp.P_constant):
                 P, A_eq, G = self._split(data)
+                t_lib = time.perf_counter()
                 if self._solver is None:
                     self._solver = self._piqp.SparseSolver()
                     self._solver.settings.verbose = False
@@ -181,13 +195,14 @@ class PiqpBackend:
             else:
                 self._solver.update(c=data.q, b=data.b[:ne], h_u=data.b[ne:])
             status = self._solver.solve()
+            native = time.perf_counter() - t_lib  # set-up / update and solve
         except Exception as exc:  # noqa: BLE001 - a solver error is a failed solve
             self._solver = None
             return BackendResult(None, False, f"error: {exc}", 0, time.perf_counter() - t0)
         ok = status == self._piqp.PIQP_SOLVED
         z = np.array(self._solver.result.x) if ok else None
         iters = int(self._solver.result.info.iter)
-        return BackendResult(z, ok, str(status), iters, time.perf_counter() - t0)
+        return BackendResult(z, ok, str(status), iters, time.perf_counter() - t0, native_time_s=native)
 
 
 def _one_blas_thread() -> None:
@@ -276,8 +291,10 @@ class DenseBackend:
         t0 = time.perf_counter()
         c = self.condensed
         iters = 0
+        native = 0.0
         try:
             dense = c.at(data)
+            t_lib = time.perf_counter()
             if self._model is None:
                 self._setup(dense)
             assert self._model is not None
@@ -289,12 +306,13 @@ class DenseBackend:
             if flag < 0:
                 raise RuntimeError(f"daqp update exit flag {flag} (bounds cross: infeasible)")
             y, _, flag, info = self._model.solve()
+            native = time.perf_counter() - t_lib  # (set-up,) update and solve
             iters = int(info.get("iterations", 0))
             if flag != 1:
                 raise RuntimeError(f"daqp exit flag {flag}")
         except Exception as exc:  # noqa: BLE001 - a solver error is a failed solve
             self._reset()
-            return BackendResult(None, False, f"error: {exc}", iters, time.perf_counter() - t0)
+            return BackendResult(None, False, f"error: {exc}", iters, time.perf_counter() - t0, native_time_s=native)
         z = c.recover(np.asarray(y, float), dense)
         if not np.all(np.isfinite(z)):
             viol = np.inf
@@ -305,8 +323,9 @@ class DenseBackend:
         dt = time.perf_counter() - t0
         if not viol <= self.feas_tol:
             self._reset()
-            return BackendResult(None, False, f"daqp solution violates the QP by {viol:.1e}", iters, dt)
-        return BackendResult(z, True, "optimal", iters, dt)
+            return BackendResult(None, False, f"daqp solution violates the QP by {viol:.1e}", iters, dt,
+                                 native_time_s=native)
+        return BackendResult(z, True, "optimal", iters, dt, native_time_s=native)
 
     def _reset(self) -> None:
         """After a failure the next solve starts from an empty active set (no stale warm start)."""

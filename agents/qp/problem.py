@@ -28,8 +28,9 @@ class QPSolution:
 
     ``objective``: the CVXPY objective at the solution (``inf`` on failure). ``backend``: the
     backend whose solution this is; ``fallbacks``: backends of the chain that failed first.
-    ``solver_time_s``: time inside the backends (all attempts) [s]; ``time_s``: the whole
-    solve including the parameter map [s].
+    ``solver_time_s``: time inside the backends (all attempts) [s]; ``native_time_s``: the part
+    of it inside the solver libraries' own calls (:class:`agents.qp.backends.BackendResult`) [s];
+    ``time_s``: the whole solve including the parameter map [s].
     """
 
     ok: bool
@@ -43,6 +44,7 @@ class QPSolution:
     time_s: float
     retried: bool = False
     z: np.ndarray | None = None
+    native_time_s: float = 0.0
 
 
 @dataclass
@@ -135,7 +137,8 @@ class ParametricQP:
                 time.perf_counter() - t0,
             )
         data = self.data.at(p_vec)
-        solver_time, iters, res = (
+        solver_time, native_time, iters, res = (
+            0.0,
             0.0,
             0,
             BackendResult(None, False, "not solved", 0, 0.0),
@@ -146,6 +149,7 @@ class ParametricQP:
             st.attempts += 1
             st.time_s += res.solver_time_s
             solver_time += res.solver_time_s
+            native_time += res.native_time_s
             iters += res.iterations
             if res.ok and res.z is not None:
                 self.stats.fallbacks += int(k > 0)
@@ -164,6 +168,7 @@ class ParametricQP:
                     time.perf_counter() - t0,
                     res.retried,
                     z,
+                    native_time,
                 )
             st.failures += 1
         self.stats.failures += 1
@@ -177,6 +182,7 @@ class ParametricQP:
             iters,
             solver_time,
             time.perf_counter() - t0,
+            native_time_s=native_time,
         )
 
 
