@@ -59,6 +59,11 @@ class AgentStats:
     qp_backend_fallbacks: int = 0
     #: solves that stopped iterating early (collision free) although the last QP failed (AM)
     early_stops_on_failure: int = 0
+    #: solves from a lane-change initial guess tried beside the plan (AM/joint,
+    #: ``iteration.lane_change_start``; one per side within the corridor)
+    lane_change_starts: int = 0
+    #: decisions whose plan came from a lane-change initial guess (it had the lower cost)
+    lane_change_taken: int = 0
     #: outer iterations (alternating-minimization or SCP) per solve, mean [-]
     iterations_mean: float = 0.0
     #: QPs solved per decision, mean [-]

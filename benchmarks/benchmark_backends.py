@@ -10,6 +10,8 @@ every set):
   verified for it.
 * ``am-dense`` (a change of terms, not verified): ``verified`` plus the AM family on
   ``dense+clarabel`` with ``slack_structure: per_family`` (the AM-vs-joint benchmark's fastest).
+* ``am-dense-per-block`` (a change of terms, not verified): the same with ``per_block`` slacks
+  (no per_family rear-approach collisions; the slack structure to use on the dense backend).
 
 Two modes:
 
@@ -60,6 +62,10 @@ SETS: dict[str, dict[str, dict]] = {
     "am-dense": {
         **{a: backend_config(a, "dense+clarabel") for a in SPEED_SHAPING},
         **{a: deep_merge(backend_config(a, "dense+clarabel"), {"slack_structure": "per_family"}) for a in AM_FAMILY},
+    },
+    "am-dense-per-block": {
+        **{a: backend_config(a, "dense+clarabel") for a in SPEED_SHAPING},
+        **{a: deep_merge(backend_config(a, "dense+clarabel"), {"slack_structure": "per_block"}) for a in AM_FAMILY},
     },
 }
 

@@ -315,3 +315,47 @@ def test_return_lane_only_after_the_target_lane_was_reached():
     assert agent.target_lane(view(4.0, beside)) == 1  # return lane blocked
     agent.reset(*toy_spaces(lateral=True), toy_info(lateral=True))
     assert agent.target_lane(view(4.0)) == 1  # a new episode has not reached it yet
+
+
+def test_qp_backend_fallbacks_are_counted_per_episode():
+    """With ``dense+clarabel`` a failed dense solve is taken over by Clarabel: the solve
+    succeeds, and the MPC counts the chain fallback (since its reset) over all its layers."""
+    pytest.importorskip("daqp")
+    from agents.qp.backends import BackendResult
+    from tests.am_instances import lane_change_instance
+
+    model = MotionModel(load_am_config({"actuator": {"model": "first_order"}, "slack_structure": "per_family",
+                                        "iteration": {"backend": "dense+clarabel"}}))
+    mpc = RecedingHorizonMPC(model)
+    mpc.reset()
+    inst = lane_change_instance(model)
+    assert mpc.plan(inst)[1] == "solved" and mpc.qp_backend_fallbacks() == 0
+    dense = mpc.solver.velocity.solver.backends[0]
+    real, calls = dense.solve, []
+
+    def fail_once(data):
+        calls.append(1)
+        return BackendResult(None, False, "forced failure", 0, 0.0) if len(calls) == 1 else real(data)
+
+    dense.solve = fail_once
+    _plan, source = mpc.plan(inst)
+    assert source == "solved" and mpc.counts["solver_failures"] == 0
+    assert mpc.qp_backend_fallbacks() == 1
+    mpc.reset()
+    assert mpc.qp_backend_fallbacks() == 0  # the episode's count, not the solver's lifetime
+
+
+def test_agent_stats_report_the_mpc_counters():
+    """``stats()`` carries the MPC's chain fallbacks and lane-change starts into AgentStats
+    (and so into episodes.csv)."""
+    gym = pytest.importorskip("gymnasium")
+    import av_mpc_env  # noqa: F401  (registers the scenarios)
+
+    env = gym.make("av_mpc_env/lane-change-v0", config={"observation": {"type": "scene"}})
+    agent = make_agent("am-mpc")
+    _, info = env.reset(seed=0)
+    agent.reset(env.observation_space, env.action_space, info)
+    agent.mpc.counts.update(lane_change_starts=3, lane_change_taken=1)
+    agent.mpc._qp_fallbacks0 -= 2  # as if two QPs of this episode had fallen back
+    s = agent.stats()
+    assert (s.lane_change_starts, s.lane_change_taken, s.qp_backend_fallbacks) == (3, 1, 2)

@@ -139,6 +139,7 @@ class RecedingHorizonMPC:
         self.previous: Plan | None = None
         self.previous_age = 0  # decision steps since ``previous`` was planned
         self.counts = self._zero_counts()
+        self._qp_fallbacks0 = 0
         self.last_info: SolveInfo | None = None
         self.last_guess: Plan | None = None
 
@@ -153,6 +154,22 @@ class RecedingHorizonMPC:
         """A new episode: no previous plan, counters at 0."""
         self.previous, self.previous_age = None, 0
         self.counts = self._zero_counts()
+        self._qp_fallbacks0 = self._qp_fallbacks()
+
+    def qp_backend_fallbacks(self) -> int:
+        """QP solves since :meth:`reset` that a later backend of the QP chain took over (e.g.
+        Clarabel after a failed dense solve), over every layer of the solver."""
+        return self._qp_fallbacks() - self._qp_fallbacks0
+
+    def _qp_fallbacks(self) -> int:
+        """The chain fallbacks of every layer built so far (lifetime counts of their solvers)."""
+        total = 0
+        for layers in vars(self.solver).values():
+            if isinstance(layers, ByObstacleCount):
+                for layer in layers.variants.values():
+                    stats = getattr(layer.solver, "stats", None)  # iteration.solver: cvxpy has none
+                    total += stats.fallbacks if stats is not None else 0
+        return total
 
     def initial_guess(self, inst: Instance, steps: int) -> Plan:
         if self.previous is None:

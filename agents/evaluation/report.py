@@ -36,7 +36,8 @@ from agents.evaluation.video import video_links
 from av_mpc_env.metrics import METRIC_NAMES
 
 SUMMARY_METRICS = (*METRIC_NAMES, "return", "step_time_ms_mean", "step_time_ms_p95", "step_time_ms_max",
-                   "solver_failures", "fallbacks", "emergency_brakes", "solver_retries")
+                   "solver_failures", "fallbacks", "emergency_brakes", "solver_retries", "qp_backend_fallbacks",
+                   "lane_change_starts", "lane_change_taken")
 
 
 #: Metrics whose per-seed differences to the reference agent the report shows.

@@ -41,6 +41,9 @@ EXTRA_COLUMNS: tuple[str, ...] = (
     "fallbacks",
     "emergency_brakes",
     "solver_retries",
+    "qp_backend_fallbacks",
+    "lane_change_starts",
+    "lane_change_taken",
 )
 TIMING_COLUMNS: tuple[str, ...] = ("step_time_ms_mean", "step_time_ms_p95", "step_time_ms_max")
 COLUMNS: tuple[str, ...] = KEY_COLUMNS + av_mpc_env.METRIC_NAMES + EXTRA_COLUMNS
@@ -193,6 +196,9 @@ def run_episode(task: EpisodeTask) -> EpisodeResult:
         "fallbacks": float(stats.fallbacks),
         "emergency_brakes": float(stats.emergency_brakes),
         "solver_retries": float(stats.solver_retries),
+        "qp_backend_fallbacks": float(stats.qp_backend_fallbacks),
+        "lane_change_starts": float(stats.lane_change_starts),
+        "lane_change_taken": float(stats.lane_change_taken),
     }
     return EpisodeResult(task, row, info.get("episode_trace"), stats, time.perf_counter() - start)
 
