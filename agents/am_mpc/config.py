@@ -184,7 +184,8 @@ class AMConfig:
         "per family over the horizon, weighted by N (a condensed layer QP has N + 3 variables); "
         "[ours] per_block: one per family and block of horizon steps (slack_blocks blocks, each "
         "weighted by its length: N + 3 slack_blocks variables), so that a violation far ahead "
-        "does not relax the near rows",
+        "does not relax the near rows (within a block it still does: rougher than per_step in "
+        "lane-change, see the README's QP backends section)",
     )
     slack_blocks: int = spec(
         5, lo=1, hi=200, doc="[ours] horizon blocks of slack_structure per_block (at most the horizon)"
