@@ -90,11 +90,12 @@ def solve_all(problems: list[dict], init: str, stop_when_collision_free: bool = 
 
 def solve_combos(problems: list[dict], init: str, combos: dict[str, tuple[str, str]],
                  stop_when_collision_free: bool = False, velocity_trust_mps: float | None = None,
-                 am_max_iterations: int | None = None) -> dict[str, list[dict]]:
+                 am_max_iterations: int | None = None, slack_blocks: int | None = None) -> dict[str, list[dict]]:
     """AM and joint for every (backend, slack structure) combo, interleaved per instance.
 
     :param am_max_iterations: AM's iteration cap (``iteration.max_iterations``; None: the
         agent config's); the joint SCP keeps the config's.
+    :param slack_blocks: the blocks of ``per_block`` (None: the agent config's).
     """
     iteration: dict = {"stop_when_collision_free": stop_when_collision_free}
     if velocity_trust_mps is not None:  # the joint SCP's trust region on v_c (AM has none)
@@ -102,6 +103,8 @@ def solve_combos(problems: list[dict], init: str, combos: dict[str, tuple[str, s
     solvers = {}
     for label, (backend, slack) in combos.items():
         config = dict(AGENT_CONFIG, iteration=dict(iteration, backend=backend), slack_structure=slack)
+        if slack_blocks is not None:
+            config["slack_blocks"] = slack_blocks
         model = MotionModel(load_am_config(config))
         am_model = model
         if am_max_iterations is not None:
@@ -283,6 +286,8 @@ def main() -> None:
     parser.add_argument("--am-max-iterations", type=int, default=None,
                         help="cap AM's iterations (one angular + one velocity QP each; the joint keeps its cap): "
                              "what fewer QPs per step buy and cost")
+    parser.add_argument("--slack-blocks", type=int, default=None,
+                        help="blocks of the per_block slack structure (default: the agent config's 5)")
     parser.add_argument("--out", type=Path, default=Path("/tmp/am_vs_joint.json"))
     args = parser.parse_args()
     if args.problems is not None:
@@ -293,13 +298,14 @@ def main() -> None:
         print(f"recorded {len(problems)} problem instances in {time.perf_counter() - t0:.0f} s")
     if args.save_problems is not None:
         args.save_problems.write_bytes(pickle.dumps(problems))
-    report = {"problems": len(problems), "stride": args.stride, "seeds": args.seeds,
+    report = {"problems": len(problems), "stride": args.stride, "seeds": args.seeds, "slack_blocks": args.slack_blocks,
               "stop_when_collision_free": args.stop_when_collision_free, "am_max_iterations": args.am_max_iterations}
     inits = ("warm", "cold") if args.init == "both" else (args.init,)
     backends = ["clarabel"] + [b for b in args.backends if b != "clarabel"]  # the reference first
     combos = {f"{b} / {sl}": (b, sl) for sl in args.slacks for b in backends}
     for init, trust in ((i, t) for t in args.velocity_trust for i in inits):
-        all_rows = solve_combos(problems, init, combos, args.stop_when_collision_free, trust, args.am_max_iterations)
+        all_rows = solve_combos(problems, init, combos, args.stop_when_collision_free, trust, args.am_max_iterations,
+                                args.slack_blocks)
         for label, rows in all_rows.items():
             key = init if trust is None else f"{init}, joint velocity trust {trust:g} m/s"
             key = key if len(combos) == 1 else f"{key}, {label}"
