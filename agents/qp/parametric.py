@@ -161,6 +161,9 @@ class ParametricCondensed:
         bounded = sorted(set(upper) | set(lower))
         rest = [j for j in range(n_y) if j not in set(bounded)]
         self.order = np.array(bounded + rest, dtype=np.int64)
+        # every AM layer and joint QP has all its variables bounded, so the order is the
+        # identity and the per-solve permutations would only copy (skipped, same values)
+        self._identity = bool(np.array_equal(self.order, np.arange(n_y)))
         self.n_bounds = nb = len(bounded)
         # bounds: output k <- row, coefficient (constant)
         self._bu = [(k, upper[j], 1.0 / GM_a[upper[j], j]) for k, j in enumerate(bounded) if j in upper]
@@ -197,7 +200,8 @@ class ParametricCondensed:
         o = self.order
         scale = np.max(np.abs(GM), axis=1)
         scale[scale == 0.0] = 1.0
-        A_out = (self._prim_sign / scale[self._prim])[:, None] * GM[self._prim][:, o]
+        rows = GM[self._prim] if self._identity else GM[self._prim][:, o]
+        A_out = (self._prim_sign / scale[self._prim])[:, None] * rows
         bu = np.full(self.n_out, INF)
         bl = np.full(self.n_out, -INF)
         bu[self._bu_out] = g[self._bu_row] * self._bu_scale
@@ -205,7 +209,9 @@ class ParametricCondensed:
         bu[self._gu_out] = g[self._gu_row] / scale[self._gu_row]
         bl[self._gl_out] = -g[self._gl_row] / scale[self._gl_row]
         self._M_s = M_s
-        return DenseQP(np.ascontiguousarray(H[np.ix_(o, o)]), f[o], np.ascontiguousarray(A_out), bu, bl, m, g[self.dropped])
+        if not self._identity:
+            H, f = H[np.ix_(o, o)], f[o]
+        return DenseQP(np.ascontiguousarray(H), f, np.ascontiguousarray(A_out), bu, bl, m, g[self.dropped])
 
     def _P_blocks(self, data: QPData) -> tuple[sp.csr_matrix, sp.csr_matrix, np.ndarray]:
         """``P``, its state columns ``P[:, s]`` (sparse) and input columns ``P[:, r]`` (dense);
@@ -220,8 +226,11 @@ class ParametricCondensed:
 
     def recover(self, y_perm: np.ndarray, dense: DenseQP) -> np.ndarray:
         """``z``: ``z_r = y``, ``z_s = m_s + M_s y``."""
-        y = np.empty_like(y_perm)
-        y[self.order] = y_perm
+        if self._identity:
+            y = y_perm
+        else:
+            y = np.empty_like(y_perm)
+            y[self.order] = y_perm
         z = dense.m.copy()
         z[self.r] = y
         z[self.s] += self._M_s @ y
