@@ -193,3 +193,33 @@ def test_a_missing_solver_package_is_an_import_error_that_says_how_to_install_it
     with pytest.raises(ImportError, match=r"needs the Python package 'no_such_qp_solver'.*pip install it.*clarabel"):
         _import_solver("no_such_qp_solver", "pip install it")
     assert _import_solver("daqp", "pip install daqp").__name__ == "daqp"  # a core dependency
+
+
+@pytest.mark.parametrize("speed_limit", [True, False])
+def test_parametric_condensing_orders_bounded_variables_first(speed_limit):
+    """DAQP wants the simply bounded variables first: with an unbounded input before a bounded
+    one (parameter-dependent dynamics, so the structure is parametric), the condensed order is
+    not the identity, and the dense optimum is still CVXPY's; with and without general rows
+    (without the speed limit only simple bounds are left)."""
+    needs("dense")
+    N = 8
+    v0, gain = cp.Parameter(name="v0"), cp.Parameter(N, name="gain")
+    free = cp.Variable(N, name="free")  # unbounded: no simple bound after condensing
+    u = cp.Variable(N, name="u")
+    v = cp.Variable(N + 1, name="v")
+    # free first in the expressions: CVXPY orders the columns by first appearance
+    cons = [v[0] == v0, v[1:] == 0.1 * free + 0.7 * v[:-1] + cp.multiply(gain, u), u >= -3.0, u <= 2.0]
+    if speed_limit:
+        cons.append(v[1:] <= 8.0)  # below the target speed: active rows
+    prob = cp.Problem(cp.Minimize(cp.sum_squares(free) + cp.sum_squares(v[1:] - 10.0) + 0.1 * cp.sum_squares(u)), cons)
+    qp = ParametricQP(prob, [v0, gain], {"u": u, "free": free}, ("dense",), states=[v])
+    condensed = qp.backends[0].condensed
+    assert not np.array_equal(condensed.order, np.arange(len(condensed.order)))
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        v0.value, gain.value = rng.uniform(0.0, 20.0), rng.uniform(0.2, 0.4, N)
+        sol = qp.solve()
+        prob.solve(solver=cp.CLARABEL)
+        assert sol.ok and sol.backend == "dense"
+        assert sol.objective == pytest.approx(prob.value, rel=1e-6, abs=1e-6)
+        assert np.allclose(sol.values["u"], u.value, atol=1e-4) and np.allclose(sol.values["free"], free.value, atol=1e-4)

@@ -301,7 +301,9 @@ class DenseBackend:
             if c.constant:  # warm start: the active set of the last solve is kept
                 flag = self._model.update(f=dense.f, bupper=dense.bu, blower=dense.bl)
             else:  # new H and rows: start from an empty active set (see the class docstring)
-                flag = self._model.update(H=dense.H, f=dense.f, A=dense.A, bupper=dense.bu, blower=dense.bl,
+                # no general rows (only simple bounds): DAQP's update cannot take an empty A
+                rows = dense.A if dense.A.shape[0] else None
+                flag = self._model.update(H=dense.H, f=dense.f, A=rows, bupper=dense.bu, blower=dense.bl,
                                           sense=self._cold)
             if flag < 0:
                 raise RuntimeError(f"daqp update exit flag {flag} (bounds cross: infeasible)")
