@@ -82,6 +82,9 @@ def compare(df, reference: str, candidate: str, tol: float) -> tuple[bool, list[
         ok &= same_collisions
         lines.append(f"\n{scenario}: {len(ref)} seeds, collisions {int(ref['collision'].sum())} (Clarabel) vs "
                      f"{int(cand['collision'].sum())} ({candidate}), equal on every seed: {same_collisions}")
+        if "qp_backend_fallbacks" in cand:  # a chain such as dense+clarabel: how often its fallback solved
+            lines.append(f"  QPs the chain's fallback backend solved ({candidate}): "
+                         f"{int(cand['qp_backend_fallbacks'].sum())} over {int(cand['decision_steps'].sum())} decisions")
         lines.append(f"  {'metric':22s}{'Clarabel':>12s}{candidate:>14s}{'mean diff':>11s}{'max ep diff':>13s}"
                      f"{'paired diff [95% CI]':>26s}{'eps equal':>11s}{'seeds for tol':>15s}")
         for metric, floor in KEY_METRICS.items():
