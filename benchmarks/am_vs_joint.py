@@ -27,6 +27,8 @@
     python benchmarks/am_vs_joint.py --init warm --velocity-trust 1 3 10   # joint's v_c trust region
     python benchmarks/am_vs_joint.py --init warm --backends clarabel dense --slacks per_step per_family
     python benchmarks/am_vs_joint.py --init warm --backends dense --slacks per_family --am-max-iterations 1
+    python benchmarks/am_vs_joint.py --init warm --backends clarabel --slacks per_step \
+        --am-iteration '{"max_iterations": 25, "epsilon": 1e-4, "heading_trust_rad": 0.4}'
 """
 
 from __future__ import annotations
@@ -90,11 +92,14 @@ def solve_all(problems: list[dict], init: str, stop_when_collision_free: bool = 
 
 def solve_combos(problems: list[dict], init: str, combos: dict[str, tuple[str, str]],
                  stop_when_collision_free: bool = False, velocity_trust_mps: float | None = None,
-                 am_max_iterations: int | None = None, slack_blocks: int | None = None) -> dict[str, list[dict]]:
+                 am_max_iterations: int | None = None, slack_blocks: int | None = None,
+                 am_iteration: dict | None = None) -> dict[str, list[dict]]:
     """AM and joint for every (backend, slack structure) combo, interleaved per instance.
 
     :param am_max_iterations: AM's iteration cap (``iteration.max_iterations``; None: the
         agent config's); the joint SCP keeps the config's.
+    :param am_iteration: other overrides of AM's ``iteration`` settings (e.g. ``epsilon``,
+        ``heading_trust_rad``); the joint SCP keeps the config's.
     :param slack_blocks: the blocks of ``per_block`` (None: the agent config's).
     """
     iteration: dict = {"stop_when_collision_free": stop_when_collision_free}
@@ -107,9 +112,11 @@ def solve_combos(problems: list[dict], init: str, combos: dict[str, tuple[str, s
             config["slack_blocks"] = slack_blocks
         model = MotionModel(load_am_config(config))
         am_model = model
+        am_overrides = dict(am_iteration or {})
         if am_max_iterations is not None:
-            am_iteration = dict(config["iteration"], max_iterations=am_max_iterations)
-            am_model = MotionModel(load_am_config(dict(config, iteration=am_iteration)))
+            am_overrides["max_iterations"] = am_max_iterations
+        if am_overrides:
+            am_model = MotionModel(load_am_config(dict(config, iteration={**config["iteration"], **am_overrides})))
         solvers[label] = (model, AlternatingMinimization(am_model), JointSCP(model))
     # First solves include the set-up (a layer per number of present obstacles, CVXPY's
     # canonicalization: seconds): one untimed solve per obstacle count in the recording.
@@ -286,6 +293,9 @@ def main() -> None:
     parser.add_argument("--am-max-iterations", type=int, default=None,
                         help="cap AM's iterations (one angular + one velocity QP each; the joint keeps its cap): "
                              "what fewer QPs per step buy and cost")
+    parser.add_argument("--am-iteration", type=json.loads, default=None, metavar="JSON",
+                        help="overrides of AM's iteration settings, e.g. '{\"epsilon\": 1e-4, \"heading_trust_rad\": 0.4}' "
+                             "(the joint keeps the agent config's)")
     parser.add_argument("--slack-blocks", type=int, default=None,
                         help="blocks of the per_block slack structure (default: the agent config's 5)")
     parser.add_argument("--out", type=Path, default=Path("/tmp/am_vs_joint.json"))
@@ -299,13 +309,14 @@ def main() -> None:
     if args.save_problems is not None:
         args.save_problems.write_bytes(pickle.dumps(problems))
     report = {"problems": len(problems), "stride": args.stride, "seeds": args.seeds, "slack_blocks": args.slack_blocks,
-              "stop_when_collision_free": args.stop_when_collision_free, "am_max_iterations": args.am_max_iterations}
+              "stop_when_collision_free": args.stop_when_collision_free, "am_max_iterations": args.am_max_iterations,
+              "am_iteration": args.am_iteration}
     inits = ("warm", "cold") if args.init == "both" else (args.init,)
     backends = ["clarabel"] + [b for b in args.backends if b != "clarabel"]  # the reference first
     combos = {f"{b} / {sl}": (b, sl) for sl in args.slacks for b in backends}
     for init, trust in ((i, t) for t in args.velocity_trust for i in inits):
         all_rows = solve_combos(problems, init, combos, args.stop_when_collision_free, trust, args.am_max_iterations,
-                                args.slack_blocks)
+                                args.slack_blocks, args.am_iteration)
         for label, rows in all_rows.items():
             key = init if trust is None else f"{init}, joint velocity trust {trust:g} m/s"
             key = key if len(combos) == 1 else f"{key}, {label}"
