@@ -90,16 +90,36 @@ def solve_all(problems: list[dict], init: str, stop_when_collision_free: bool = 
     return solve_combos(problems, init, {"": (backend, slack)}, stop_when_collision_free, velocity_trust_mps)[""]
 
 
+class TwoStartAM:
+    """AM solved twice, from the given guess and from the lane-following plan, the plan with
+    the lower J kept and both solves' counters summed: a change of terms for the cost criterion
+    (a fixed point of both layers from a swerving guess is left by a start in lane; see the
+    README), at the price of a second AM solve. With ``--init cold`` both starts coincide."""
+
+    def __init__(self, am: AlternatingMinimization) -> None:
+        self.am = am
+
+    def solve(self, inst, guess):
+        plan, info = self.am.solve(inst, guess)
+        other, other_info = self.am.solve(inst, self.am.model.lane_following_plan(inst))
+        best, best_info, rest = (other, other_info, info) if other_info.cost < info.cost else (plan, info, other_info)
+        for name in ("iterations", "qp_solves", "qp_iterations", "solve_time_s", "qp_time_s", "qp_native_time_s",
+                     "solver_retries"):
+            setattr(best_info, name, getattr(best_info, name) + getattr(rest, name))
+        return best, best_info
+
+
 def solve_combos(problems: list[dict], init: str, combos: dict[str, tuple[str, str]],
                  stop_when_collision_free: bool = False, velocity_trust_mps: float | None = None,
                  am_max_iterations: int | None = None, slack_blocks: int | None = None,
-                 am_iteration: dict | None = None) -> dict[str, list[dict]]:
+                 am_iteration: dict | None = None, am_second_start: bool = False) -> dict[str, list[dict]]:
     """AM and joint for every (backend, slack structure) combo, interleaved per instance.
 
     :param am_max_iterations: AM's iteration cap (``iteration.max_iterations``; None: the
         agent config's); the joint SCP keeps the config's.
     :param am_iteration: other overrides of AM's ``iteration`` settings (e.g. ``epsilon``,
         ``heading_trust_rad``); the joint SCP keeps the config's.
+    :param am_second_start: AM as :class:`TwoStartAM`.
     :param slack_blocks: the blocks of ``per_block`` (None: the agent config's).
     """
     iteration: dict = {"stop_when_collision_free": stop_when_collision_free}
@@ -117,7 +137,8 @@ def solve_combos(problems: list[dict], init: str, combos: dict[str, tuple[str, s
             am_overrides["max_iterations"] = am_max_iterations
         if am_overrides:
             am_model = MotionModel(load_am_config(dict(config, iteration={**config["iteration"], **am_overrides})))
-        solvers[label] = (model, AlternatingMinimization(am_model), JointSCP(model))
+        am: AlternatingMinimization | TwoStartAM = AlternatingMinimization(am_model)
+        solvers[label] = (model, TwoStartAM(am) if am_second_start else am, JointSCP(model))
     # First solves include the set-up (a layer per number of present obstacles, CVXPY's
     # canonicalization: seconds): one untimed solve per obstacle count in the recording.
     by_count = {int(np.count_nonzero(p["instance"].obstacles.present)): p for p in problems}
@@ -296,6 +317,9 @@ def main() -> None:
     parser.add_argument("--am-iteration", type=json.loads, default=None, metavar="JSON",
                         help="overrides of AM's iteration settings, e.g. '{\"epsilon\": 1e-4, \"heading_trust_rad\": 0.4}' "
                              "(the joint keeps the agent config's)")
+    parser.add_argument("--am-second-start", action="store_true",
+                        help="AM also from the lane-following plan, the lower J kept (both solves timed): what the "
+                             "cost criterion would take")
     parser.add_argument("--slack-blocks", type=int, default=None,
                         help="blocks of the per_block slack structure (default: the agent config's 5)")
     parser.add_argument("--out", type=Path, default=Path("/tmp/am_vs_joint.json"))
@@ -310,13 +334,13 @@ def main() -> None:
         args.save_problems.write_bytes(pickle.dumps(problems))
     report = {"problems": len(problems), "stride": args.stride, "seeds": args.seeds, "slack_blocks": args.slack_blocks,
               "stop_when_collision_free": args.stop_when_collision_free, "am_max_iterations": args.am_max_iterations,
-              "am_iteration": args.am_iteration}
+              "am_iteration": args.am_iteration, "am_second_start": args.am_second_start}
     inits = ("warm", "cold") if args.init == "both" else (args.init,)
     backends = ["clarabel"] + [b for b in args.backends if b != "clarabel"]  # the reference first
     combos = {f"{b} / {sl}": (b, sl) for sl in args.slacks for b in backends}
     for init, trust in ((i, t) for t in args.velocity_trust for i in inits):
         all_rows = solve_combos(problems, init, combos, args.stop_when_collision_free, trust, args.am_max_iterations,
-                                args.slack_blocks, args.am_iteration)
+                                args.slack_blocks, args.am_iteration, args.am_second_start)
         for label, rows in all_rows.items():
             key = init if trust is None else f"{init}, joint velocity trust {trust:g} m/s"
             key = key if len(combos) == 1 else f"{key}, {label}"
