@@ -99,22 +99,25 @@ class ClarabelBackend:
         #: solves retried on a rebuilt solver, and how many of those then succeeded
         self.retries = self.retry_successes = 0
 
-    def _build(self, data: QPData) -> None:
+    def _build(self, data: QPData) -> float:
+        """A new solver for ``data``; returns the time inside Clarabel's constructor [s] (the
+        pattern copies before it are ours, not the library's)."""
         P = self.qp.P_pattern.copy()
         P.data = np.array(data.P_data, float)
         A = self.qp.A_pattern.copy()
         A.data = np.array(data.A_data, float)
+        t_lib = time.perf_counter()
         self._solver = self._clarabel.DefaultSolver(P, data.q, A, data.b, self.cones, self.settings)
+        native = time.perf_counter() - t_lib
         self._P_data = data.P_data
+        return native
 
     def _attempt(self, data: QPData) -> BackendResult:
         t0 = time.perf_counter()
         native = 0.0
         try:
             if self._solver is None:
-                t_lib = time.perf_counter()
-                self._build(data)
-                native += time.perf_counter() - t_lib
+                native += self._build(data)
             else:
                 # as lists: the binding converts a list about twice as fast as an ndarray
                 # (a layer QP's update 0.55 -> 0.27 ms CPU); the same float64 values
