@@ -46,8 +46,8 @@ import numpy as np
 import av_mpc_env  # noqa: F401  (registers the scenarios)
 from agents import make_agent
 from agents.am_mpc.config import load_am_config
-from agents.am_mpc.joint import JointSCP
-from agents.am_mpc.model import MotionModel
+from agents.am_mpc.joint import JointSCP, SolveInfo
+from agents.am_mpc.model import Instance, MotionModel, Plan
 from agents.am_mpc.mpc import AlternatingMinimization
 
 SCENARIOS = ("lane-change", "leader-braking", "overtaking", "cut-in", "rear-approach")
@@ -99,7 +99,7 @@ class TwoStartAM:
     def __init__(self, am: AlternatingMinimization) -> None:
         self.am = am
 
-    def solve(self, inst, guess):
+    def solve(self, inst: Instance, guess: Plan) -> tuple[Plan, SolveInfo]:
         plan, info = self.am.solve(inst, guess)
         other, other_info = self.am.solve(inst, self.am.model.lane_following_plan(inst))
         best, best_info, rest = (other, other_info, info) if other_info.cost < info.cost else (plan, info, other_info)
