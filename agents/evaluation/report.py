@@ -30,14 +30,14 @@ import numpy as np
 
 from agents.evaluation.figures import make_figures
 from agents.evaluation.results import ResultsDir
+from agents.evaluation.runner import EXTRA_COLUMNS
 from agents.evaluation.sweep import row_cell_id
 from agents.evaluation.sweep_figures import write_sweep_outputs
 from agents.evaluation.video import video_links
 from av_mpc_env.metrics import METRIC_NAMES
 
-SUMMARY_METRICS = (*METRIC_NAMES, "return", "step_time_ms_mean", "step_time_ms_p95", "step_time_ms_max",
-                   "solver_failures", "fallbacks", "emergency_brakes", "solver_retries", "qp_backend_fallbacks",
-                   "lane_change_starts", "lane_change_taken")
+#: every metric and per-episode counter of episodes.csv but the episode length
+SUMMARY_METRICS = (*METRIC_NAMES, *(c for c in EXTRA_COLUMNS if c != "decision_steps"))
 
 
 #: Metrics whose per-seed differences to the reference agent the report shows.
