@@ -13,6 +13,7 @@ register_agent("idm", "agents.baselines.follower:make_follower", "idm.yaml")
 register_agent("ppo", "agents.baselines.rl:make_ppo", "ppo.yaml")
 register_agent("ppo-dr", "agents.baselines.rl:make_ppo_dr", "ppo-dr.yaml")
 register_agent("sac", "agents.baselines.rl:make_sac", "sac.yaml")
+register_agent("sac-sde", "agents.baselines.rl:make_sac_sde", "sac-sde.yaml")
 # Speed-profile-shaping MPC (Mizushima et al., IFAC 2019) and its baselines
 register_agent("speed-shaping-mpc", "agents.speed_shaping.agent:make_multiple_slack", "speed-shaping-mpc.yaml")
 register_agent(

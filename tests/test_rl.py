@@ -84,6 +84,18 @@ def test_sac_tiny_run_and_registered_agent(tmp_path: Path) -> None:
     np.testing.assert_array_equal(_probe_actions(loaded), _probe_actions(agent._agents["cut-in"]))
 
 
+def test_sac_exploration_options_reach_sb3_and_the_sidecar(tmp_path: Path) -> None:
+    config = {"train": {**TINY_SAC["train"], "use_sde": True, "target_entropy": -3.5}}
+    path = rl.train("sac", "cut-in", 200, seed=0, out_dir=tmp_path, config=config)
+    model = rl.load_rl_agent(path).model
+    assert model.use_sde and model.target_entropy == -3.5
+    meta = json.loads(rl.sidecar_path(path).read_text())
+    assert meta["hyperparameters"]["use_sde"] is True and meta["hyperparameters"]["target_entropy"] == -3.5
+    assert rl.load_rl_config("sac").train.sb3_kwargs()["target_entropy"] == "auto"  # SB3's -dim(actions)
+    with pytest.raises(ConfigError, match=r"train\.target_entropy: 'high'"):
+        rl.load_rl_config("sac", {"train": {"target_entropy": "high"}})
+
+
 def test_missing_model_file_names_the_path(tmp_path: Path) -> None:
     missing = tmp_path / "nope.zip"
     with pytest.raises(FileNotFoundError, match=r"nope\.zip") as exc:

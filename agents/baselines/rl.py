@@ -50,6 +50,7 @@ Determinism
 from __future__ import annotations
 
 import json
+import math
 import time
 from dataclasses import dataclass, field
 from importlib import metadata
@@ -125,6 +126,8 @@ class SACTrainConfig:
     train_freq: int = spec(1, lo=1, doc="[env steps] between updates")
     gradient_steps: int = spec(1, lo=1)
     ent_coef: Any = spec("auto", doc="'auto', 'auto_<initial value>' or a fixed number >= 0")
+    target_entropy: Any = spec("auto", doc="entropy target of 'auto' ent_coef: 'auto' (-action dims) or a number")
+    use_sde: bool = spec(False, doc="generalized state-dependent exploration (gSDE) in place of per-step Gaussian noise")
     net_arch: tuple[int, ...] = spec((256, 256), doc="hidden layers of the actor and critics")
     torch_threads: int = spec(1, lo=1, hi=64)
 
@@ -139,6 +142,9 @@ class SACTrainConfig:
                 ok = False
         if not ok:
             raise ConfigError(f"{where}.ent_coef: {e!r} is not allowed; use 'auto', 'auto_0.1' or a number >= 0")
+        t = self.target_entropy
+        if not (t == "auto" or (isinstance(t, (int, float)) and not isinstance(t, bool) and math.isfinite(t))):
+            raise ConfigError(f"{where}.target_entropy: {t!r} is not allowed; use 'auto' or a finite number, e.g. -4")
 
     def sb3_kwargs(self) -> dict[str, Any]:
         """Keyword arguments of ``stable_baselines3.SAC``."""
@@ -146,7 +152,7 @@ class SACTrainConfig:
             "learning_rate": self.learning_rate, "buffer_size": self.buffer_size,
             "learning_starts": self.learning_starts, "batch_size": self.batch_size, "tau": self.tau,
             "gamma": self.gamma, "train_freq": self.train_freq, "gradient_steps": self.gradient_steps,
-            "ent_coef": self.ent_coef, "policy_kwargs": {"net_arch": list(self.net_arch)},
+            "ent_coef": self.ent_coef, "target_entropy": self.target_entropy, "use_sde": self.use_sde, "policy_kwargs": {"net_arch": list(self.net_arch)},
         }
 
 
@@ -555,8 +561,13 @@ def make_sac(config: dict[str, Any]) -> ScenarioModelAgent:
     return ScenarioModelAgent("sac", from_dict(SACAgentConfig, config, where="sac.yaml"))
 
 
+def make_sac_sde(config: dict[str, Any]) -> ScenarioModelAgent:
+    """``sac-sde``: SAC with gSDE exploration (``sac-sde.yaml`` over ``sac.yaml``)."""
+    return ScenarioModelAgent("sac", load_rl_config("sac", config))
+
+
 __all__ = [
     "ALGOS", "LoadConfig", "PPOAgentConfig", "PPOTrainConfig", "RLAgent", "SACAgentConfig",
     "SACTrainConfig", "ScenarioModelAgent", "load_rl_agent", "load_rl_config", "make_ppo", "make_sac",
-    "make_training_env", "model_filename", "train", "train_command",
+    "make_sac_sde", "make_training_env", "model_filename", "train", "train_command",
 ]
