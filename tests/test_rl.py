@@ -85,12 +85,20 @@ def test_sac_tiny_run_and_registered_agent(tmp_path: Path) -> None:
 
 
 def test_sac_exploration_options_reach_sb3_and_the_sidecar(tmp_path: Path) -> None:
-    config = {"train": {**TINY_SAC["train"], "use_sde": True, "target_entropy": -3.5}}
-    path = rl.train("sac", "cut-in", 200, seed=0, out_dir=tmp_path, config=config)
+    """use_sde / target_entropy reach SB3 and the sidecar; sac-sde (gSDE) trains and is found
+    by name as sac-sde-<scenario>-seed<k>.zip."""
+    config = {"train": {**TINY_SAC["train"], "target_entropy": -3.5}}
+    path = rl.train("sac", "cut-in", 200, seed=0, out_dir=tmp_path, config=config, agent_config="sac-sde")
+    assert path.name == "sac-sde-cut-in-seed0.zip"
     model = rl.load_rl_agent(path).model
     assert model.use_sde and model.target_entropy == -3.5
     meta = json.loads(rl.sidecar_path(path).read_text())
     assert meta["hyperparameters"]["use_sde"] is True and meta["hyperparameters"]["target_entropy"] == -3.5
+    agent = make_agent("sac-sde", {"model_dir": str(tmp_path)})
+    assert agent.model_path("cut-in") == path
+    with pytest.raises(FileNotFoundError, match="av-mpc train --algo sac --config sac-sde --scenario leader-braking"):
+        agent.model_path("leader-braking")
+    assert not rl.load_rl_config("sac").train.use_sde
     assert rl.load_rl_config("sac").train.sb3_kwargs()["target_entropy"] == "auto"  # SB3's -dim(actions)
     with pytest.raises(ConfigError, match=r"train\.target_entropy: 'high'"):
         rl.load_rl_config("sac", {"train": {"target_entropy": "high"}})

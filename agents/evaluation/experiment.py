@@ -24,7 +24,7 @@ An experiment is a YAML file in ``configs/experiments/`` (see ``paper-cut-in.yam
 
 **Training seeds.** An RL agent's result depends on the seed it was trained with as much as on
 the evaluation seeds, so one model is one sample. ``training_seeds: [0, 1, 2]`` on a registered
-RL agent (one whose config has ``seed``: ``ppo``, ``sac``, ``ppo-dr``) expands the entry into
+RL agent (one whose config file has ``seed``: ``ppo``, ``sac``, ``sac-sde``) expands the entry into
 one agent per training seed, labelled ``<label>-seed<k>`` with ``config: {seed: k}`` (the
 model ``<algo>-<scenario>-seed<k>.zip``) and ``group: <label>``; the report shows each of
 them and, per group, the mean over the training seeds with a t interval across them
@@ -93,7 +93,7 @@ class AgentSpec:
 
         if self.agent.startswith("rl:") or "seed" not in load_agent_config(self.agent):
             raise ConfigError(f"{where}: {self.agent!r} has no training seed to choose; training_seeds needs a "
-                              "registered RL agent whose config has `seed` (ppo, sac, ppo-dr)")
+                              "registered RL agent whose config file has `seed` (ppo, sac, sac-sde)")
 
     def expanded(self) -> tuple[AgentSpec, ...]:
         """One agent per training seed (``<label>-seed<k>``, ``config.seed = k``, ``group =
