@@ -111,6 +111,37 @@ def test_other_columns_are_refused_not_dropped(complete: Path, tmp_path: Path, c
     assert len((out / "episodes.csv").read_text().splitlines()) == 3  # untouched
 
 
+def _without_columns(text: str, names: tuple[str, ...]) -> str:
+    """``text`` (an episodes.csv) as an older version wrote it: without the columns ``names``."""
+    rows = list(csv.reader(text.splitlines()))
+    keep = [i for i, c in enumerate(rows[0]) if c not in names]
+    return "".join(",".join(r[i] for i in keep) + "\r\n" for r in rows)
+
+
+def test_an_older_file_without_added_counters_is_reported_and_resumed(complete: Path, tmp_path: Path, capsys) -> None:
+    """A file of a version before the newest counters: report rebuilds it, resume completes
+    it with its own columns (no row with a column another lacks) and says so."""
+    added = ("qp_backend_fallbacks", "lane_change_starts", "lane_change_taken")
+    old = _damaged_copy(complete, tmp_path, 4, lambda t: _without_columns(t, added))
+    assert main(["report", str(old), "--no-figures"]) == 0
+    summary = json.loads((old / "summary.json").read_text())["groups"]["leader-braking"]["idm"]
+    assert "fallbacks" in summary and "lane_change_starts" not in summary
+    (old / "summary.json").unlink()
+    lines = (old / "episodes.csv").read_text(encoding="utf-8").splitlines(keepends=True)
+    (old / "episodes.csv").write_text("".join(lines[:3]), encoding="utf-8")  # two of four episodes left
+    capsys.readouterr()
+    assert main(_args(old, "--resume")) == 0
+    assert "written by an older version without the columns qp_backend_fallbacks" in capsys.readouterr().err
+    with open(old / "episodes.csv", newline="", encoding="utf-8") as fh:
+        rows = list(csv.reader(fh))
+    assert tuple(rows[0]) == tuple(c for c in COLUMNS if c not in added) and len(rows) == 5
+    assert {len(r) for r in rows} == {len(rows[0])}
+    expected = list(csv.reader(_without_columns((complete / "episodes.csv").read_text(encoding="utf-8"), added).splitlines()))
+    timing = [i for i, c in enumerate(rows[0]) if c in TIMING_COLUMNS]
+    strip = lambda rs: [[v for i, v in enumerate(r) if i not in timing] for r in rs]  # noqa: E731
+    assert strip(rows) == strip(expected)  # the resumed episodes equal the complete run's
+
+
 def test_resume_refuses_a_changed_scenario_config(tmp_path: Path) -> None:
     """Case 4: a scenario YAML changed between the run and its resume (duration 12 s -> 30 s)."""
     text = (ROOT / "configs/scenarios/leader-braking.yaml").read_text(encoding="utf-8")

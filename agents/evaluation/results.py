@@ -22,12 +22,18 @@ and says what it dropped. Resuming checks the saved experiment *and* every saved
 agent config against the current ones, so a changed YAML cannot mix two configs in one file
 (an agent without any row yet, e.g. one left for a later part of a run in parts
 ``--only-agent``, takes its current config).
+
+An ``episodes.csv`` of an older version, without some of the counters added since
+(:data:`ADDED_COLUMNS`), is read and extended with its own columns: its report is rebuilt
+without those counters, and a resumed run does not record them (it says so on stderr), so
+one file never has rows with and rows without a column.
 """
 
 from __future__ import annotations
 
 import csv
 import io
+import itertools
 import json
 import os
 import re
@@ -47,6 +53,11 @@ from agents.evaluation.runner import COLUMNS, KEY_COLUMNS, EpisodeResult, Episod
 from av_mpc_env.metrics import TRACE_FIELDS
 
 _INT_COLUMNS = {"seed", "randomized", "decision_steps"}
+#: Per-episode counters added to ``episodes.csv`` after results were first published (in this
+#: order, at the end): an older file without some of them is still read and resumed.
+ADDED_COLUMNS: tuple[str, ...] = (
+    "emergency_brakes", "solver_retries", "qp_backend_fallbacks", "lane_change_starts", "lane_change_taken",
+)
 
 
 _fmt = sweep.fmt_value  # floats round-trip exactly: the same episode gives the same text
@@ -66,8 +77,11 @@ class ResultsDir:
         self.episodes_csv = self.path / "episodes.csv"
         n = len(KEY_COLUMNS)
         self.columns = COLUMNS[:n] + tuple(sweep_columns) + COLUMNS[n:]
+        self._sweep_columns = tuple(sweep_columns)
         #: without explicit sweep columns (``av-mpc report``), a file's own sweep.* columns are read
         self._adopt_sweep_columns = not sweep_columns
+        #: the :data:`ADDED_COLUMNS` an older file lacks (its rows are read and written without them)
+        self.missing_columns: tuple[str, ...] = ()
 
     # ------------------------------------------------------------------ set-up
     def start(self, experiment: dict[str, Any], configs: dict[str, dict[str, Any]], resume: bool) -> list[str]:
@@ -90,6 +104,10 @@ class ResultsDir:
                 if name.startswith("agent-") and name[len("agent-"):] not in ran:
                     continue  # no episode of this agent yet (a run in parts): nothing to mix
                 self._check_saved_config(name, cfg)
+            if self.missing_columns:
+                print(f"{self.episodes_csv}: written by an older version without the columns "
+                      f"{', '.join(self.missing_columns)}; the resumed episodes do not record them either",
+                      file=sys.stderr)
         self.path.mkdir(parents=True, exist_ok=True)
         write_atomic(exp_file, yaml.safe_dump(experiment, sort_keys=False))
         for name, cfg in configs.items():
@@ -217,16 +235,21 @@ class ResultsDir:
         return rows, notes
 
     def _is_header(self, line: str) -> bool:
-        """Whether ``line`` is this file's header (a sweep run's own columns when reading one)."""
+        """Whether ``line`` is a header this run reads and extends: its own, a sweep run's own
+        columns when reading one, or either of an older version without some :data:`ADDED_COLUMNS`
+        (then the file's columns are adopted)."""
         fields = tuple(next(csv.reader([line.rstrip("\r\n")]), []))
         if fields == self.columns:
             return True
-        n, middle = len(KEY_COLUMNS), fields[len(KEY_COLUMNS):len(fields) - len(COLUMNS) + len(KEY_COLUMNS)]
-        if (self._adopt_sweep_columns and fields[:n] == COLUMNS[:n] and fields[n + len(middle):] == COLUMNS[n:]
-                and all(c.startswith(sweep.COLUMN_PREFIX) for c in middle)):
-            self.columns = fields
-            return True
-        return False
+        n = len(KEY_COLUMNS)
+        middle = tuple(itertools.takewhile(lambda c: c.startswith(sweep.COLUMN_PREFIX), fields[n:]))
+        tail = fields[n + len(middle):]
+        missing = tuple(c for c in COLUMNS[n:] if c not in tail)
+        if (fields[:n] != COLUMNS[:n] or (middle != self._sweep_columns and not self._adopt_sweep_columns)
+                or tail != tuple(c for c in COLUMNS[n:] if c in tail) or not set(missing) <= set(ADDED_COLUMNS)):
+            return False
+        self.columns, self.missing_columns = fields, missing
+        return True
 
     def _header_line(self) -> str:
         text = io.StringIO()

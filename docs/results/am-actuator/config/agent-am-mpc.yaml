@@ -3,6 +3,7 @@ method: am
 dt_s: 0.1
 horizon: 50
 slack_structure: per_step
+slack_blocks: 5
 actuator:
   model: identified
   tau_s: 0.5
