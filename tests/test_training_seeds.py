@@ -33,6 +33,9 @@ def test_training_seeds_expand_into_one_agent_per_seed():
     assert from_dict(Experiment, to_dict(exp)) == exp  # the saved experiment.yaml reads back the same
     tasks = tasks_of(exp)  # 2 seeds: idm on both scenarios, each sac seed on cut-in only
     assert len(tasks) == 2 * 2 + 2 * 2 and {t.agent.config["seed"] for t in tasks if t.agent.group} == {0, 2}
+    dr = _exp({"agent": "ppo-dr", "training_seeds": [0, 1]})  # `seed` comes from ppo.yaml, not ppo-dr.yaml
+    assert [a.name for a in dr.agents] == ["ppo-dr-seed0", "ppo-dr-seed1"]
+    assert [a.config for a in dr.agents] == [{"seed": 0}, {"seed": 1}]
 
 
 def test_shipped_rl_experiments_run_three_training_seeds_on_held_out_seeds():

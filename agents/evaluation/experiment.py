@@ -24,7 +24,7 @@ An experiment is a YAML file in ``configs/experiments/`` (see ``paper-cut-in.yam
 
 **Training seeds.** An RL agent's result depends on the seed it was trained with as much as on
 the evaluation seeds, so one model is one sample. ``training_seeds: [0, 1, 2]`` on a registered
-RL agent (one whose config file has ``seed``: ``ppo``, ``sac``, ``sac-sde``) expands the entry into
+RL agent (one whose config has ``seed``: ``ppo``, ``sac``, ``ppo-dr``, ``sac-sde``) expands the entry into
 one agent per training seed, labelled ``<label>-seed<k>`` with ``config: {seed: k}`` (the
 model ``<algo>-<scenario>-seed<k>.zip``) and ``group: <label>``; the report shows each of
 them and, per group, the mean over the training seeds with a t interval across them
@@ -89,11 +89,12 @@ class AgentSpec:
         if "seed" in self.config:
             raise ConfigError(f"{where}: config.seed {self.config['seed']!r} conflicts with training_seeds; "
                               "remove one")
-        from agents.base import load_agent_config  # noqa: PLC0415 (agents import this module)
+        from agents.base import make_agent  # noqa: PLC0415 (agents import this module)
 
-        if self.agent.startswith("rl:") or "seed" not in load_agent_config(self.agent):
+        # the agent's resolved config, not its YAML: ppo-dr.yaml inherits `seed` from ppo.yaml
+        if self.agent.startswith("rl:") or not hasattr(getattr(make_agent(self.agent), "config", None), "seed"):
             raise ConfigError(f"{where}: {self.agent!r} has no training seed to choose; training_seeds needs a "
-                              "registered RL agent whose config file has `seed` (ppo, sac, sac-sde)")
+                              "registered RL agent whose config has `seed` (ppo, sac, ppo-dr, sac-sde)")
 
     def expanded(self) -> tuple[AgentSpec, ...]:
         """One agent per training seed (``<label>-seed<k>``, ``config.seed = k``, ``group =
