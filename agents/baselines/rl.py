@@ -18,6 +18,9 @@ Training env
     ``configs/agents/ppo-dr.yaml``): the config's ``domain_randomization`` ranges (e.g. the
     ego's ``ego.actuator.tau_s`` and ``dead_time_s``) are drawn as well, at every reset, on
     top of the scenario's own ranges; its models are named ``<model_name>-<scenario>-...``.
+    **Exploration** (``sac-sde``, ``configs/agents/sac-sde.yaml``): SAC's ``train.use_sde``
+    (generalized state-dependent exploration) and ``train.target_entropy`` are SB3's options of
+    the same names; the defaults are SB3's (per-step Gaussian noise, target -action dims).
 
 Reward used for training
     The env's own reward (:class:`av_mpc_env.env_config.RewardConfig`, computed in
@@ -152,7 +155,8 @@ class SACTrainConfig:
             "learning_rate": self.learning_rate, "buffer_size": self.buffer_size,
             "learning_starts": self.learning_starts, "batch_size": self.batch_size, "tau": self.tau,
             "gamma": self.gamma, "train_freq": self.train_freq, "gradient_steps": self.gradient_steps,
-            "ent_coef": self.ent_coef, "target_entropy": self.target_entropy, "use_sde": self.use_sde, "policy_kwargs": {"net_arch": list(self.net_arch)},
+            "ent_coef": self.ent_coef, "target_entropy": self.target_entropy, "use_sde": self.use_sde,
+            "policy_kwargs": {"net_arch": list(self.net_arch)},
         }
 
 
