@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import math
 from pathlib import Path
 
@@ -122,9 +123,15 @@ def test_train_then_evaluate_the_saved_model_through_the_cli(tmp_path: Path, cap
     """`av-mpc train` (a ~2k-step PPO run) saves a model that `--agent rl:PATH` evaluates."""
     pytest.importorskip("stable_baselines3")
     models = tmp_path / "models"
-    assert main(["train", "--algo", "ppo", "--scenario", "leader-braking", "--steps", "2048", "--out", str(models)]) == 0
+    tiny = '{"train": {"n_envs": 2, "n_steps": 256, "batch_size": 128, "n_epochs": 2}}'
+    assert main(["train", "--algo", "ppo", "--scenario", "leader-braking", "--steps", "2048", "--out", str(models),
+                 "--overrides", tiny]) == 0
     model = models / "ppo-leader-braking-seed0.zip"
     assert model.is_file() and f"rl:{model}" in capsys.readouterr().out
+    assert json.loads(model.with_suffix(".json").read_text())["hyperparameters"]["n_steps"] == 256
+    with pytest.raises(SystemExit):
+        main(["train", "--algo", "ppo", "--scenario", "cut-in", "--overrides", "{train: 1}"])
+    assert "argument --overrides: not JSON" in capsys.readouterr().err
     out = tmp_path / "run"
     agent = f"rl:{model}"
     assert main(["evaluate", "--scenario", "leader-braking", "--agent", agent, "--agent", "idm",

@@ -9,6 +9,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import shlex
 import sys
 import time
@@ -127,6 +128,10 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--default-variant", action="store_true", help="train on the default scenario, not the randomized one")
     tr.add_argument("--config", metavar="AGENT", help="an RL agent config over <algo>.yaml, e.g. ppo-dr "
                     "(domain randomization over lag and dead time; models ppo-dr-<scenario>-seed<k>.zip)")
+    tr.add_argument("--overrides", metavar="JSON", type=_json_mapping,
+                    help="overrides of the agent config on top of --config, e.g. "
+                         "'{\"train\": {\"target_entropy\": -4}}' (keys of configs/agents/<algo>.yaml; "
+                         "stored in the model's .json sidecar)")
 
     rp = sub.add_parser("report", help="rebuild tables and figures of a results directory",
                         description="Rebuild summary.json, report.md and figures/ from DIR/episodes.csv and DIR/traces/.")
@@ -313,6 +318,17 @@ def _executor_of(args: argparse.Namespace):
     return executor, (args.workers or 1) if local else args.workers, options
 
 
+def _json_mapping(text: str) -> dict[str, Any]:
+    """An argparse type: a JSON object (a mapping of config overrides)."""
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise argparse.ArgumentTypeError(f"not JSON ({exc.msg} at character {exc.pos}): {text!r}") from exc
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError(f"expected a JSON object such as '{{\"train\": {{...}}}}', got {text!r}")
+    return value
+
+
 def cmd_train(args: argparse.Namespace) -> int:
     try:
         from agents.baselines.rl import train  # noqa: PLC0415
@@ -321,8 +337,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     from av_mpc_env.registry import resolve_scenario  # noqa: PLC0415
 
     name = resolve_scenario(args.scenario)[0]  # a YAML file is registered under its name
-    path = train(args.algo, name, args.steps, args.seed, args.out, randomized=not args.default_variant, progress=True,
-                 agent_config=args.config)
+    path = train(args.algo, name, args.steps, args.seed, args.out, config=args.overrides,
+                 randomized=not args.default_variant, progress=True, agent_config=args.config)
     print(f"saved {path}; evaluate it with: av-mpc evaluate --scenario {args.scenario} --agent rl:{path}")
     return 0
 
