@@ -75,6 +75,11 @@ _INSTALL_HINT = 'stable-baselines3 is not installed; install the RL extra with: 
 
 
 # ---------------------------------------------------------------------------- configs
+def _is_number(x: Any) -> bool:
+    """An int or float from YAML (a bool is not a number here)."""
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
 def _check_net_arch(net_arch: tuple[int, ...], where: str) -> None:
     if not net_arch or any(n < 1 for n in net_arch):
         raise ConfigError(f"{where}.net_arch: need one or more positive layer sizes, got {list(net_arch)}")
@@ -137,7 +142,7 @@ class SACTrainConfig:
     def validate(self, where: str) -> None:
         _check_net_arch(self.net_arch, where)
         e = self.ent_coef
-        ok = (isinstance(e, (int, float)) and not isinstance(e, bool) and e >= 0) or e == "auto"
+        ok = (_is_number(e) and e >= 0) or e == "auto"
         if isinstance(e, str) and e.startswith("auto_"):
             try:
                 ok = float(e[5:]) > 0
@@ -146,7 +151,7 @@ class SACTrainConfig:
         if not ok:
             raise ConfigError(f"{where}.ent_coef: {e!r} is not allowed; use 'auto', 'auto_0.1' or a number >= 0")
         t = self.target_entropy
-        if not (t == "auto" or (isinstance(t, (int, float)) and not isinstance(t, bool) and math.isfinite(t))):
+        if not (t == "auto" or (_is_number(t) and math.isfinite(t))):
             raise ConfigError(f"{where}.target_entropy: {t!r} is not allowed; use 'auto' or a finite number, e.g. -4")
 
     def sb3_kwargs(self) -> dict[str, Any]:
