@@ -8,11 +8,10 @@ import shutil
 from pathlib import Path
 
 import pytest
-import yaml
 
 from agents.evaluation.cli import main, resolved_configs
 from agents.evaluation.experiment import load_experiment
-from agents.evaluation.results import ResultsDir, _plain
+from agents.evaluation.results import ResultsDir
 
 ROOT = Path(__file__).resolve().parents[1]
 FOLDERS = sorted(p for p in (ROOT / "docs" / "results").iterdir() if (p / "experiment.yaml").exists())
@@ -27,9 +26,8 @@ def test_saved_configs_are_what_the_current_code_resolves(folder: Path) -> None:
     pytest.importorskip("stable_baselines3")  # the RL agents' configs need their factory
     exp = load_experiment(folder.name)
     res = ResultsDir(folder)
-    for name, cfg in resolved_configs(exp).items():
-        saved = yaml.safe_load(res.config_path(name).read_text(encoding="utf-8"))
-        assert saved == _plain(cfg), f"{folder.name}/{res.config_path(name).name}: migrate it (docs/results/README.md)"
+    for name, cfg in resolved_configs(exp).items():  # the check --resume makes (ValueError naming the key)
+        res._check_saved_config(name, cfg)
 
 
 def test_report_rebuilds_a_published_folder_byte_for_byte(tmp_path: Path) -> None:
