@@ -64,7 +64,8 @@ class AgentStats:
     lane_change_starts: int = 0
     #: decisions whose plan came from a lane-change initial guess (it had the lower cost)
     lane_change_taken: int = 0
-    #: outer iterations (alternating-minimization or SCP) per solve, mean [-]
+    #: outer iterations (alternating-minimization or SCP) per decision, mean over decisions,
+    #: summed over every start of a decision (e.g. the lane-change starts) [-]
     iterations_mean: float = 0.0
     #: QPs solved per decision, mean [-]
     qp_solves_mean: float = 0.0

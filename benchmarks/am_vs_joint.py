@@ -103,9 +103,7 @@ class TwoStartAM:
         plan, info = self.am.solve(inst, guess)
         other, other_info = self.am.solve(inst, self.am.model.lane_following_plan(inst))
         best, best_info, rest = (other, other_info, info) if other_info.cost < info.cost else (plan, info, other_info)
-        for name in ("iterations", "qp_solves", "qp_iterations", "solve_time_s", "qp_time_s", "qp_native_time_s",
-                     "solver_retries"):
-            setattr(best_info, name, getattr(best_info, name) + getattr(rest, name))
+        best_info.add_work(rest)
         return best, best_info
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -252,6 +254,27 @@ def test_lane_change_start_finds_the_cheaper_swerve(method):
     assert source == "solved" and with_start.counts["lane_change_taken"] == 1
     assert with_start.last_info.cost < without.last_info.cost
     assert np.min(plan.v) > np.min(in_lane.v) + 5.0  # passes instead of braking to the leader's speed
+
+
+def test_lane_change_start_counts_the_work_of_every_start():
+    """The decision's info carries the work of the starts whose plan was not kept (their
+    retries too: ``solver_retries`` in episodes.csv counts every re-solved QP)."""
+    model = MotionModel(load_am_config({"actuator": {"model": "first_order"}}))
+    mpc = RecedingHorizonMPC(model)
+    infos, solve = [], mpc.solver.solve
+
+    def recorded(inst, guess):
+        plan, info = solve(inst, guess)
+        info.solver_retries = 1  # as if each start had re-solved one QP
+        infos.append(dataclasses.replace(info))
+        return plan, info
+
+    mpc.solver.solve = recorded
+    mpc.plan(_braking_leader_two_lanes(model))
+    assert len(infos) == 2 and mpc.counts["lane_change_starts"] == 1
+    for name in ("iterations", "qp_solves", "qp_iterations", "solver_retries", "qp_time_s"):
+        assert getattr(mpc.last_info, name) == pytest.approx(sum(getattr(i, name) for i in infos)), name
+    assert mpc.counts["solver_retries"] == 2 and mpc.counts["iterations"] == sum(i.iterations for i in infos)
 
 
 def test_lane_change_start_needs_room_in_the_corridor():

@@ -133,6 +133,15 @@ class SolveInfo:
         self.qp_native_time_s += r.native_time_s
         self.solver_retries += int(r.retried)
 
+    def add_work(self, other: SolveInfo) -> None:
+        """Add the work of ``other`` (another solve for the same decision, e.g. from a second
+        start, whose plan was not kept) to these counters: iterations, QPs, their solver
+        iterations, retries and times; ``ok``, ``status``, the costs and ``early_stop`` stay
+        this solve's."""
+        for name in ("iterations", "qp_solves", "qp_iterations", "solver_retries",
+                     "solve_time_s", "qp_time_s", "qp_native_time_s"):
+            setattr(self, name, getattr(self, name) + getattr(other, name))
+
     def fail(self, status: str) -> None:
         """A QP (layer or SCP step) failed: the solve fails if no iteration has completed yet;
         after at least one completed iteration it stops early and keeps that iterate (``ok``
@@ -168,6 +177,10 @@ class JointSCP:
     def __init__(self, model: MotionModel) -> None:
         self.model = model
         self.layer = ByObstacleCount(JointLayer.shared, model)
+
+    def qp_backend_fallbacks(self) -> int:
+        """Chain fallbacks of the joint QPs (lifetime, :meth:`ByObstacleCount.qp_backend_fallbacks`)."""
+        return self.layer.qp_backend_fallbacks()
 
     def solve(self, inst: Instance, guess: Plan) -> tuple[Plan, SolveInfo]:
         """Plan from ``guess`` (controls are re-simulated from ``inst``); plan in inst's frame."""

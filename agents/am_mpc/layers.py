@@ -539,6 +539,12 @@ class ByObstacleCount(Generic[LayerT]):
         self.last = self.layer_for(int(np.count_nonzero(inst.obstacles.present)))
         return self.last.solve(inst, *args, **kwargs)
 
+    def qp_backend_fallbacks(self) -> int:
+        """QP solves that a later backend of the chain took over (e.g. Clarabel after a failed
+        dense solve), over every layer built so far: lifetime counts of their solvers
+        (``iteration.solver: cvxpy`` has no chain: 0)."""
+        return sum(getattr(getattr(layer.solver, "stats", None), "fallbacks", 0) for layer in self.variants.values())
+
     @property
     def solver(self):
         """The persistent solver of the layer used last."""

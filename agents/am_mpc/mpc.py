@@ -74,6 +74,10 @@ class AlternatingMinimization:
         self.angular = ByObstacleCount(AngularLayer.shared, model)
         self.velocity = ByObstacleCount(VelocityLayer.shared, model)
 
+    def qp_backend_fallbacks(self) -> int:
+        """Chain fallbacks of both layers' QPs (lifetime, :meth:`ByObstacleCount.qp_backend_fallbacks`)."""
+        return self.angular.qp_backend_fallbacks() + self.velocity.qp_backend_fallbacks()
+
     def solve(self, inst: Instance, guess: Plan) -> tuple[Plan, SolveInfo]:
         """Plan from ``guess`` (its controls, re-simulated from ``inst``); plan in inst's frame."""
         t0 = time.perf_counter()
@@ -163,13 +167,7 @@ class RecedingHorizonMPC:
 
     def _qp_fallbacks(self) -> int:
         """The chain fallbacks of every layer built so far (lifetime counts of their solvers)."""
-        total = 0
-        for layers in vars(self.solver).values():
-            if isinstance(layers, ByObstacleCount):
-                for layer in layers.variants.values():
-                    stats = getattr(layer.solver, "stats", None)  # iteration.solver: cvxpy has none
-                    total += stats.fallbacks if stats is not None else 0
-        return total
+        return self.solver.qp_backend_fallbacks()
 
     def initial_guess(self, inst: Instance, steps: int) -> Plan:
         if self.previous is None:
@@ -229,7 +227,8 @@ class RecedingHorizonMPC:
         local method, and about an in-lane iterate the linearized collision rows have no lateral
         gradient (dy = 0), so it brakes or accelerates where moving over a lane is cheaper in J
         (and smoother: through a speed lag the realised jerk grows with the realised
-        acceleration). The QP counts of the extra solves are added to the returned info.
+        acceleration). The work of the other solves (iterations, QPs, retries, times) is added
+        to the returned info (:meth:`SolveInfo.add_work`).
         """
         it, m = self.model.config.iteration, self.model
         if not it.lane_change_start or abs(inst.y0 - inst.y_target) > it.lane_change_offset_m / 4.0:
@@ -250,9 +249,7 @@ class RecedingHorizonMPC:
                 best, best_info = alt, alt_info
         for other in [info, *extra]:
             if other is not best_info:
-                best_info.qp_solves += other.qp_solves
-                best_info.qp_iterations += other.qp_iterations
-                best_info.solve_time_s += other.solve_time_s
+                best_info.add_work(other)
         if best is not plan:
             self.counts["lane_change_taken"] += 1
         return best, best_info
