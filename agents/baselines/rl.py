@@ -330,11 +330,12 @@ def train(
 def _progress_callback(total: int, desc: str) -> Any:
     """A tqdm progress bar over env steps (SB3's own bar would need ``rich`` as well)."""
     from stable_baselines3.common.callbacks import BaseCallback  # noqa: PLC0415
-    from tqdm import tqdm  # noqa: PLC0415
+
+    from agents.progress import progress_bar  # noqa: PLC0415
 
     class ProgressBar(BaseCallback):
         def _on_training_start(self) -> None:
-            self.bar = tqdm(total=total, unit="step", desc=desc)
+            self.bar = progress_bar(total=total, unit="step", desc=desc)
 
         def _on_step(self) -> bool:
             self.bar.update(self.training_env.num_envs)

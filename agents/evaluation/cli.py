@@ -242,6 +242,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from agents.evaluation.runner import run_tasks, tasks_of  # noqa: PLC0415
     from agents.evaluation.sweep import columns as sweep_columns  # noqa: PLC0415
     from agents.evaluation.sweep import episode_count, validate_tasks  # noqa: PLC0415
+    from agents.progress import progress_bar  # noqa: PLC0415
 
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers: {args.workers} is out of range; allowed: 1 or more")
@@ -283,12 +284,12 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
     kept = len(tasks) - len(todo)
     try:
-        with stop_on_signals(), tqdm(total=len(tasks), initial=kept, unit="ep", disable=args.quiet,
-                                     desc=f"{exp.name} [{executor} x{workers or 'cluster'}]") as bar:
+        with stop_on_signals(), progress_bar(total=len(tasks), initial=kept, unit="ep", disable=args.quiet,
+                                             desc=f"{exp.name} [{executor} x{workers or 'cluster'}]") as bar:
             for result in run_tasks(todo, executor, workers, on_error, ray_options):
                 res.append(result)
                 kept += 1
-                bar.set_postfix_str(f"{result.task.scenario}/{result.task.agent.name}/seed{result.task.seed}")
+                bar.set_postfix_str(f"{result.task.scenario}/{result.task.agent.name}/seed{result.task.seed}", refresh=False)
                 bar.update()
     except KeyboardInterrupt as exc:
         what = getattr(exc, "signal_name", "SIGINT")
