@@ -119,11 +119,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     tr = sub.add_parser("train", help="train a stable-baselines3 agent (PPO or SAC) on a scenario",
                         description="Train PPO or SAC on a scenario's kinematics observation and save the model.")
-    tr.add_argument("--algo", required=True, choices=("ppo", "sac"))
+    tr.add_argument("--algo", required=True, choices=("ppo", "sac"),
+                    help="the algorithm, with its defaults from configs/agents/<algo>.yaml")
     tr.add_argument("--scenario", required=True, metavar="S",
                     help=f"{', '.join(SCENARIO_NAMES)}, or a scenario YAML file")
     tr.add_argument("--steps", type=int, help="environment steps (default: the budget in configs/agents/<algo>.yaml)")
-    tr.add_argument("--seed", type=int, default=0)
+    tr.add_argument("--seed", type=int, default=0, metavar="K",
+                    help="training seed (SB3 and the env resets; the same seed gives the same policy); "
+                         "the model is <algo or --config>-<scenario>-seed<K>.zip (default 0)")
     tr.add_argument("--out", type=Path, default=Path("models"), help="directory for the model (default models/)")
     tr.add_argument("--default-variant", action="store_true", help="train on the default scenario, not the randomized one")
     tr.add_argument("--config", metavar="AGENT", help="an RL agent config over <algo>.yaml, e.g. ppo-dr "
@@ -135,8 +138,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     rp = sub.add_parser("report", help="rebuild tables and figures of a results directory",
                         description="Rebuild summary.json, report.md and figures/ from DIR/episodes.csv and DIR/traces/.")
-    rp.add_argument("dir", type=Path)
-    rp.add_argument("--no-figures", action="store_true")
+    rp.add_argument("dir", type=Path, help="a results directory of av-mpc evaluate (it needs episodes.csv)")
+    rp.add_argument("--no-figures", action="store_true", help="rebuild summary.json and report.md only")
     return parser
 
 
