@@ -1,6 +1,7 @@
 """The results folders behind the README's tables (docs/results/) stay readable and resumable
-with the current code: a report rebuilds them byte for byte, and every saved config is the one
-the current code resolves (else ``--resume`` refuses the folder)."""
+with the current code: a report rebuilds them byte for byte, every saved config is the one
+the current code resolves (else ``--resume`` refuses the folder), and their episodes are the
+ones the current code drives."""
 
 from __future__ import annotations
 
@@ -11,7 +12,9 @@ import pytest
 
 from agents.evaluation.cli import main, resolved_configs
 from agents.evaluation.experiment import load_experiment
-from agents.evaluation.results import ResultsDir
+from agents.evaluation.results import ResultsDir, _row_key
+from agents.evaluation.runner import run_episode, tasks_of
+from agents.evaluation.sweep import fmt_value
 
 ROOT = Path(__file__).resolve().parents[1]
 FOLDERS = sorted(p for p in (ROOT / "docs" / "results").iterdir() if (p / "experiment.yaml").exists())
@@ -36,3 +39,34 @@ def test_report_rebuilds_a_published_folder_byte_for_byte(tmp_path: Path) -> Non
     assert main(["report", str(copy), "--no-figures"]) == 0
     for name in ("report.md", "summary.json"):
         assert (copy / name).read_bytes() == (ROOT / "docs" / "results" / "am-actuator" / name).read_bytes(), name
+
+
+#: agents whose episodes do not hang on the last bit of BLAS or torch arithmetic (pure Python,
+#: or Clarabel's own LDL), so that a row reproduces on any x86 machine: the AM agents' episodes
+#: are chaotic in round-off (README, QP backends) and the RL policies run torch kernels that
+#: differ between CPUs. Those were checked by hand (the note of the stop that added this test).
+_PORTABLE = ("idm", "pd", "mpc-no-penalty", "speed-shaping-mpc", "speed-shaping-mpc-constant-slack")
+#: the timings (counters newer than a folder are absent from its rows, so not compared)
+_NOT_COMPARED = ("step_time_ms_mean", "step_time_ms_p95", "step_time_ms_max")
+
+
+@pytest.mark.parametrize("folder", FOLDERS, ids=lambda p: p.name)
+def test_published_episodes_are_what_the_current_code_drives(folder: Path) -> None:
+    """One episode per portable agent of each folder (the middle one of its tasks) is rerun and
+    must give the published row to the last digit. If a change means to alter episodes, rerun
+    the folder (docs/results/README.md has each command) and the README tables built on it."""
+    exp = load_experiment(folder / "experiment.yaml")
+    published = {_row_key(r): r for r in ResultsDir(folder)._read_raw()}
+    by_agent: dict[str, list] = {}
+    for task in tasks_of(exp):
+        if task.agent.agent in _PORTABLE:
+            by_agent.setdefault(task.agent.name, []).append(task)
+    if not by_agent:
+        pytest.skip(f"{folder.name} has only AM or RL agents (not portable to the last digit)")
+    for tasks in by_agent.values():
+        task = tasks[len(tasks) // 2]
+        row = run_episode(task).row
+        old = published[task.key]
+        changed = {c: (fmt_value(row[c]), old[c]) for c in old if c in row and c not in _NOT_COMPARED
+                   and fmt_value(row[c]) != old[c]}
+        assert not changed, f"{folder.name} {task.key}: (now, published) {changed}"
