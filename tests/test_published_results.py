@@ -5,6 +5,8 @@ ones the current code drives."""
 
 from __future__ import annotations
 
+import json
+import math
 import shutil
 from pathlib import Path
 
@@ -33,12 +35,31 @@ def test_saved_configs_are_what_the_current_code_resolves(folder: Path) -> None:
         res._check_saved_config(name, cfg)
 
 
-def test_report_rebuilds_a_published_folder_byte_for_byte(tmp_path: Path) -> None:
+def test_report_rebuilds_a_published_folder(tmp_path: Path) -> None:
+    """report.md byte for byte; summary.json to 1e-12 relative (its unrounded statistics differ
+    in the last digit between numpy / scipy releases: seen on Python 3.10 with numpy 2.2)."""
+    published = ROOT / "docs" / "results" / "am-actuator"
     copy = tmp_path / "am-actuator"
-    shutil.copytree(ROOT / "docs" / "results" / "am-actuator", copy)
+    shutil.copytree(published, copy)
     assert main(["report", str(copy), "--no-figures"]) == 0
-    for name in ("report.md", "summary.json"):
-        assert (copy / name).read_bytes() == (ROOT / "docs" / "results" / "am-actuator" / name).read_bytes(), name
+    assert (copy / "report.md").read_bytes() == (published / "report.md").read_bytes()
+    _assert_close(json.loads((copy / "summary.json").read_text()), json.loads((published / "summary.json").read_text()))
+
+
+def _assert_close(new: object, old: object, path: str = "summary") -> None:
+    """``new == old`` with floats compared to 1e-12 relative (NaN equal to NaN)."""
+    if isinstance(old, dict):
+        assert isinstance(new, dict) and new.keys() == old.keys(), path
+        for k in old:
+            _assert_close(new[k], old[k], f"{path}.{k}")
+    elif isinstance(old, list):
+        assert isinstance(new, list) and len(new) == len(old), path
+        for i, (a, b) in enumerate(zip(new, old)):
+            _assert_close(a, b, f"{path}[{i}]")
+    elif isinstance(old, float) and isinstance(new, float):
+        assert math.isclose(new, old, rel_tol=1e-12) or (math.isnan(new) and math.isnan(old)), (path, new, old)
+    else:
+        assert new == old, (path, new, old)
 
 
 #: agents whose episodes do not hang on the last bit of BLAS or torch arithmetic (pure Python,
