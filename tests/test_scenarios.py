@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import warnings
 from pathlib import Path
 
@@ -131,7 +132,11 @@ def test_rgb_frames_show_road_vehicles_and_stop_line(scenario: str) -> None:
 
 
 def test_subprocess_vector_env_with_module_id() -> None:
-    envs = gym.vector.AsyncVectorEnv([lambda: gym.make("av_mpc_env:av_mpc_env/cut-in-v0") for _ in range(2)])
+    """Spawned workers start without our registrations: ``"av_mpc_env:<id>"`` imports the
+    package there (a forked worker would inherit them, and Python 3.12 warns about forking the
+    multi-threaded test process)."""
+    make = functools.partial(gym.make, "av_mpc_env:av_mpc_env/cut-in-v0")
+    envs = gym.vector.AsyncVectorEnv([make, make], context="spawn")
     obs, _ = envs.reset(seed=0)
     assert obs.shape[0] == 2
     obs, *_ = envs.step(np.zeros((2, 2), dtype=np.float32))
