@@ -1,7 +1,7 @@
 """The results folders behind the README's tables (docs/results/) stay readable and resumable
-with the current code: a report rebuilds them byte for byte, every saved config is the one
-the current code resolves (else ``--resume`` refuses the folder), and their episodes are the
-ones the current code drives."""
+with the current code: a report rebuilds them, every saved config is the one the current code
+resolves (else ``--resume`` refuses the folder), and their episodes are the ones the current
+code drives."""
 
 from __future__ import annotations
 
@@ -62,10 +62,10 @@ def _assert_close(new: object, old: object, path: str = "summary") -> None:
         assert new == old, (path, new, old)
 
 
-#: agents whose episodes do not hang on the last bit of BLAS or torch arithmetic (pure Python,
-#: or Clarabel's own LDL), so that a row reproduces on any x86 machine: the AM agents' episodes
-#: are chaotic in round-off (README, QP backends) and the RL policies run torch kernels that
-#: differ between CPUs. Those were checked by hand (the note of the stop that added this test).
+#: agents whose closed loop is smooth in round-off (a last-bit difference of BLAS between CPUs
+#: stays a last-bit difference in the row): the AM agents' episodes are chaotic in round-off
+#: (README, QP backends) and the RL policies run torch kernels that differ between CPUs, so a
+#: sample of theirs was checked by hand instead (docs/results/README.md).
 _PORTABLE = ("idm", "pd", "mpc-no-penalty", "speed-shaping-mpc", "speed-shaping-mpc-constant-slack")
 #: the timings (counters newer than a folder are absent from its rows, so not compared)
 _NOT_COMPARED = ("step_time_ms_mean", "step_time_ms_p95", "step_time_ms_max")
@@ -74,8 +74,10 @@ _NOT_COMPARED = ("step_time_ms_mean", "step_time_ms_p95", "step_time_ms_max")
 @pytest.mark.parametrize("folder", FOLDERS, ids=lambda p: p.name)
 def test_published_episodes_are_what_the_current_code_drives(folder: Path) -> None:
     """One episode per portable agent of each folder (the middle one of its tasks) is rerun and
-    must give the published row to the last digit. If a change means to alter episodes, rerun
-    the folder (docs/results/README.md has each command) and the README tables built on it."""
+    must give the published row: numbers to 1e-9 relative (here they agree to the last digit; a
+    change of behaviour moves them far more: a 1e-6 relative change of IDM's acceleration moved
+    its row by ~1e-7), the rest exactly. If a change means to alter episodes, rerun the folder
+    (docs/results/README.md has each command) and the README tables built on it."""
     exp = load_experiment(folder / "experiment.yaml")
     published = {_row_key(r): r for r in ResultsDir(folder)._read_raw()}
     by_agent: dict[str, list] = {}
@@ -83,11 +85,21 @@ def test_published_episodes_are_what_the_current_code_drives(folder: Path) -> No
         if task.agent.agent in _PORTABLE:
             by_agent.setdefault(task.agent.name, []).append(task)
     if not by_agent:
-        pytest.skip(f"{folder.name} has only AM or RL agents (not portable to the last digit)")
+        pytest.skip(f"{folder.name} has only AM or RL agents (rerun by hand: docs/results/README.md)")
     for tasks in by_agent.values():
         task = tasks[len(tasks) // 2]
         row = run_episode(task).row
         old = published[task.key]
         changed = {c: (fmt_value(row[c]), old[c]) for c in old if c in row and c not in _NOT_COMPARED
-                   and fmt_value(row[c]) != old[c]}
+                   and not _same_value(row[c], old[c])}
         assert not changed, f"{folder.name} {task.key}: (now, published) {changed}"
+
+
+def _same_value(new: object, published: str) -> bool:
+    """A row value against its CSV text: numbers to 1e-9 relative, anything else as text."""
+    if isinstance(new, (int, float)) and not isinstance(new, bool):
+        try:
+            return math.isclose(float(new), float(published), rel_tol=1e-9, abs_tol=1e-12)
+        except ValueError:
+            return False
+    return fmt_value(new) == published
