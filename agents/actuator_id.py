@@ -162,8 +162,7 @@ def identification_config(env_config: dict[str, Any] | None, mode: str = "veloci
         "vehicles": [],
         "traffic": {"count": 0},
         "stop_line": {"enabled": False},
-        "randomized": False,
-        "randomization": [],  # a -randomized id sets randomized=True whatever the config says
+        "randomization": [],  # nothing drawn, also in a -randomized id's copy
         "duration_s": 60.0,
     }
     return deep_merge(dict(env_config or {}), override)

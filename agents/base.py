@@ -175,6 +175,22 @@ def action_scale_for(action_space: gym.Space, info: dict[str, Any]):
     return scale
 
 
+def require_acceleration_mode(scale, reader: str) -> None:
+    """Raise a ``ValueError`` that says what to do unless the env takes acceleration commands.
+
+    Why: an agent that plans accelerations (the speed-shaping paper's input) would otherwise
+    hand its m/s^2 to a speed channel, which reads e.g. 0 m/s^2 as "stop", with no error.
+
+    :param reader: who needs it, for the message (e.g. the agent's name).
+    """
+    if scale.mode != "acceleration":
+        raise ValueError(
+            f"{reader} commands accelerations, but the env's action.mode is {scale.mode!r}; make the env "
+            "with config={'action': {'mode': 'acceleration'}} (the default), or use an agent that "
+            "commands speeds (idm, am-mpc, joint-mpc)"
+        )
+
+
 def _entry(name: str) -> AgentEntry:
     if name not in _REGISTRY:
         raise ConfigError(

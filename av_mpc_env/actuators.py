@@ -24,7 +24,7 @@ import math
 from collections import deque
 from dataclasses import dataclass
 
-from av_mpc_env.config import ConfigError, spec
+from av_mpc_env.config import ConfigError, nearest_steps, spec
 
 
 @dataclass(frozen=True)
@@ -33,7 +33,9 @@ class ActuatorConfig:
 
     model: str = spec("first_order", choices=("ideal", "first_order", "velocity_tracking"))
     tau_s: float = spec(0.5, lo=0.0, hi=10.0, doc="time constant of the lag [s]")
-    dead_time_s: float = spec(0.0, lo=0.0, hi=2.0, doc="pure delay before the lag [s]")
+    dead_time_s: float = spec(
+        0.0, lo=0.0, hi=2.0, doc="pure delay before the lag [s], in whole simulation steps (the nearest, halves up)"
+    )
     accel_limits_mps2: tuple[float, float] = spec(
         (-6.0, 4.0), lo=-20.0, hi=20.0, doc="realised acceleration saturation [m/s^2]"
     )
@@ -59,6 +61,26 @@ class ActuatorConfig:
             raise ConfigError(
                 f"{where}.tau_s: {self.tau_s} is out of range for model {self.model!r}; "
                 "allowed range (0, 10] (use model: ideal for no lag)"
+            )
+
+    def check_used(self, where: str, mode: str) -> None:
+        """Refuse a setting this model ignores for commands in ``mode``, so that nothing is
+        silently dropped: ``ideal`` has no lag, dead time or jerk limit, and ``first_order`` in
+        velocity mode lags the speed, where a jerk limit would add an order to the response."""
+        default = ActuatorConfig()
+        if self.model == "ideal":
+            for key, ignored in (("tau_s", self.tau_s != default.tau_s), ("dead_time_s", self.dead_time_s > 0.0)):
+                if ignored:
+                    raise ConfigError(
+                        f"{where}.{key}: {getattr(self, key)} has no effect with model 'ideal' (no lag); "
+                        f"use model: first_order, or leave {key} out"
+                    )
+        jerk_ignored = self.model == "ideal" or (self.model == "first_order" and mode == "velocity")
+        if jerk_ignored and tuple(self.jerk_limits_mps3) != default.jerk_limits_mps3:
+            raise ConfigError(
+                f"{where}.jerk_limits_mps3: {list(self.jerk_limits_mps3)} has no effect with model "
+                f"{self.model!r} in {mode} mode; jerk limits apply to first_order in acceleration mode "
+                "and to velocity_tracking (or leave the default)"
             )
 
 
@@ -135,7 +157,7 @@ class FirstOrderActuator(LongitudinalActuator):
     def __init__(self, config: ActuatorConfig, dt_s: float, mode: str) -> None:
         super().__init__(config, dt_s, mode)
         self.gain = 1.0 - math.exp(-dt_s / config.tau_s)  # exact ZOH step of the lag
-        self.n_dead = int(round(config.dead_time_s / dt_s))
+        self.n_dead = nearest_steps(config.dead_time_s, dt_s)
         self._delay = _Delay(self.n_dead, 0.0)
 
     def reset(self, speed_mps: float, accel_mps2: float = 0.0) -> None:
@@ -166,7 +188,7 @@ class VelocityTrackingActuator(LongitudinalActuator):
             )
         super().__init__(config, dt_s, mode)
         self.gain = 1.0 - math.exp(-dt_s / config.tau_s)
-        self._delay = _Delay(int(round(config.dead_time_s / dt_s)), 0.0)
+        self._delay = _Delay(nearest_steps(config.dead_time_s, dt_s), 0.0)
 
     def reset(self, speed_mps: float, accel_mps2: float = 0.0) -> None:
         super().reset(speed_mps, accel_mps2)

@@ -21,6 +21,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import numbers
 import types
 import typing
 from pathlib import Path
@@ -63,6 +64,16 @@ def spec(
     return dataclasses.field(default=default, metadata=meta)
 
 
+def nearest_steps(duration_s: float, step_s: float) -> int:
+    """The whole number of steps of ``step_s`` nearest to ``duration_s``, halves rounded up.
+
+    Why not ``round``: it rounds halves to even and sees float quotients, so 0.15 s in steps of
+    0.1 s (0.15 / 0.1 = 1.4999...) became 1 step and 0.25 s 2 steps; the 1e-9 tolerance makes
+    every half go up (0.15 s -> 2, 0.25 s -> 3, 0.03 s in 0.02 s steps -> 2).
+    """
+    return int(math.floor(duration_s / step_s + 0.5 + 1e-9))
+
+
 def from_dict(cls: type[T], data: Any, where: str = "config") -> T:
     """Build the config dataclass ``cls`` from ``data``, validating every key.
 
@@ -85,7 +96,7 @@ def from_dict(cls: type[T], data: Any, where: str = "config") -> T:
     for name, f in fields.items():
         path = f"{where}.{name}"
         if name in data:
-            kwargs[name] = _convert(hints[name], data[name], path)
+            kwargs[name] = _convert(hints[name], _over_section_default(f, data[name]), path)
         elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
             raise ConfigError(f"{path}: required key is missing")
         else:
@@ -96,6 +107,17 @@ def from_dict(cls: type[T], data: Any, where: str = "config") -> T:
     if callable(validate):
         validate(where)
     return obj
+
+
+def _over_section_default(f: dataclasses.Field, value: Any) -> Any:
+    """A partial mapping for a section whose default differs from its class's defaults (e.g.
+    a scripted vehicle's ``actuator``, ``ideal``) fills in from the section's default, not the
+    class's: ``traffic.actuator: {tau_s: 0.3}`` must not switch the model to ``first_order``."""
+    if isinstance(value, dict) and f.default_factory is not dataclasses.MISSING:
+        default = f.default_factory()
+        if dataclasses.is_dataclass(default) and not isinstance(default, type):
+            return deep_merge(to_dict(default), value)
+    return value
 
 
 @functools.cache
@@ -179,13 +201,14 @@ def _convert(tp: Any, value: Any, path: str) -> Any:
         if not isinstance(value, bool):
             raise ConfigError(f"{path}: expected true or false, got {value!r}")
         return value
-    if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
+    if tp is int:  # numpy integers too (numbers.Integral), kept as plain ints
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral):
             raise ConfigError(f"{path}: expected an integer, got {value!r}")
-        return value
-    if tp is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return int(value)
+    if tp is float:  # numpy floats and integers too (numbers.Real)
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
             raise ConfigError(f"{path}: expected a number, got {value!r}")
+        value = float(value)
         if math.isnan(value):
             raise ConfigError(f"{path}: expected a number, got NaN")
         return float(value)  # infinity is refused by _check_range unless the field allows it

@@ -14,6 +14,7 @@ Units are SI throughout: metres, seconds, m/s, m/s^2, radians.
 from __future__ import annotations
 
 import copy
+import math
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -21,8 +22,8 @@ import numpy as np
 from highway_env.vehicle.kinematics import Vehicle
 
 from av_mpc_env.actuators import ActuatorConfig, SteeringConfig
-from av_mpc_env.config import ConfigError, from_dict, spec, to_dict
-from av_mpc_env.vehicles import AccelSegment, LaneChange
+from av_mpc_env.config import ConfigError, from_dict, nearest_steps, spec, to_dict
+from av_mpc_env.vehicles import MAX_SPEED_MPS, AccelSegment, LaneChange
 
 #: Lanes start behind the ego so that vehicles approaching from behind are on the road [m].
 ROAD_START_X_M = -300.0
@@ -39,7 +40,7 @@ class RoadConfig:
     lanes: int = spec(2, lo=1, hi=6)
     lane_width_m: float = spec(4.0, lo=2.0, hi=6.0)
     length_m: float = spec(1000.0, lo=50.0, hi=20000.0)
-    speed_limit_mps: float = spec(30.0, lo=1.0, hi=60.0)
+    speed_limit_mps: float = spec(30.0, lo=1.0, hi=MAX_SPEED_MPS)
 
 
 @dataclass(frozen=True)
@@ -58,7 +59,7 @@ class EgoConfig:
 
     lane: int = spec(0, lo=0)
     x_m: float = spec(0.0)
-    speed_mps: float = spec(11.11, lo=0.0, hi=60.0)
+    speed_mps: float = spec(11.11, lo=0.0, hi=MAX_SPEED_MPS)
     actuator: ActuatorConfig = field(default_factory=ActuatorConfig)
     steering: SteeringConfig = field(default_factory=SteeringConfig)
 
@@ -69,7 +70,7 @@ class VehicleConfig:
 
     lane: int = spec(0, lo=0)
     x_m: float = spec(50.0)
-    speed_mps: float = spec(10.0, lo=0.0, hi=60.0)
+    speed_mps: float = spec(10.0, lo=0.0, hi=MAX_SPEED_MPS)
     timeline: tuple[AccelSegment, ...] = ()
     lane_changes: tuple[LaneChange, ...] = ()
     stop_at_x_m: float | None = spec(None, doc="brake to stop the front bumper here, None = never")
@@ -83,7 +84,7 @@ class TrafficConfig:
 
     count: int = spec(0, lo=0, hi=50)
     x_range_m: tuple[float, float] = spec((-100.0, 300.0), ordered=True)
-    speed_range_mps: tuple[float, float] = spec((15.0, 25.0), lo=0.0, hi=60.0, ordered=True)
+    speed_range_mps: tuple[float, float] = spec((15.0, 25.0), lo=0.0, hi=MAX_SPEED_MPS, ordered=True)
     min_spacing_m: float = spec(25.0, lo=5.0)
     actuator: ActuatorConfig = field(default_factory=lambda: ActuatorConfig(model="ideal"))
 
@@ -102,7 +103,7 @@ class ActionConfig:
     mode: str = spec("acceleration", choices=("acceleration", "velocity"))
     lateral: bool = spec(True, doc="False: longitudinal only, the env steers (to task.target_lane)")
     accel_range_mps2: tuple[float, float] = spec((-6.0, 4.0), lo=-20.0, hi=20.0)
-    speed_range_mps: tuple[float, float] = spec((0.0, 30.0), lo=0.0, hi=60.0)
+    speed_range_mps: tuple[float, float] = spec((0.0, 30.0), lo=0.0, hi=MAX_SPEED_MPS)
     max_steering_rad: float = spec(0.785, lo=0.0, lo_open=True, hi=1.2)
 
     def validate(self, where: str) -> None:
@@ -167,7 +168,11 @@ class TaskConfig:
 
     target_lane: int | None = spec(None, lo=0, doc="None: the ego's initial lane")
     return_lane: int | None = spec(None, lo=0)
-    desired_speed_mps: float | None = spec(None, lo=0.0, doc="None: the speed limit")
+    desired_speed_mps: float | None = spec(None, lo=0.0, hi=MAX_SPEED_MPS, doc="None: the speed limit")
+
+
+#: Config keys (and sections) that shape the observation or action space: not randomizable.
+SPACE_KEYS = ("duration_s", "road.lanes", "road.lane_width_m", "road.length_m", "observation", "action.lateral")
 
 
 @dataclass(frozen=True)
@@ -182,6 +187,33 @@ class RandomRange:
     def validate(self, where: str) -> None:
         if not self.low < self.high:
             raise ConfigError(f"{where}: need low < high, got low {self.low}, high {self.high} (key {self.key})")
+        if self.integer and not self.integers[0] <= self.integers[1]:
+            raise ConfigError(f"{where}: no integer in [{self.low}, {self.high}] (key {self.key}, integer: true)")
+        for key in SPACE_KEYS:
+            if self.key == key or self.key.startswith(key + "."):
+                raise ConfigError(
+                    f"{where}: key {self.key!r} sets the observation or action space, which must be the same "
+                    "at every reset (vector envs and RL libraries fix it at construction); randomize other "
+                    "keys, or make one env per value"
+                )
+
+    @property
+    def integers(self) -> tuple[int, int]:
+        """With ``integer: true``: the smallest and largest integer in ``[low, high]``."""
+        return math.ceil(self.low), math.floor(self.high)
+
+    def draw(self, rng: np.random.Generator) -> float | int:
+        """One value: uniform on ``[low, high]``, or with ``integer: true`` each integer in it
+        equally likely."""
+        if self.integer:
+            lo, hi = self.integers
+            return int(rng.integers(lo, hi + 1))
+        return float(rng.uniform(self.low, self.high))
+
+    @property
+    def ends(self) -> tuple[float | int, float | int]:
+        """The two extreme values a draw can take (probed at validation)."""
+        return self.integers if self.integer else (float(self.low), float(self.high))
 
 
 @dataclass(frozen=True)
@@ -199,7 +231,7 @@ class ScenarioConfig:
     scenario: str
     simulation_frequency: int = spec(50, lo=1, hi=1000, doc="[Hz]")
     policy_frequency: int = spec(10, lo=1, hi=1000, doc="[Hz], must divide simulation_frequency")
-    duration_s: float = spec(30.0, lo=0.0, lo_open=True, hi=3600.0)
+    duration_s: float = spec(30.0, lo=0.0, lo_open=True, hi=3600.0, doc="[s], in whole decision periods (the nearest, halves up)")
     event_time_s: float = spec(0.0, lo=0.0, doc="start of the event for overshoot/oscillation [s]")
     event_time_from: str | None = spec(
         None, doc="dotted key of the config value that is the event time, e.g. vehicles.0.lane_changes.0.t_s "
@@ -226,14 +258,30 @@ class ScenarioConfig:
                 f"simulation_frequency {self.simulation_frequency} Hz; allowed: a divisor of "
                 f"{self.simulation_frequency}, e.g. {_divisors(self.simulation_frequency)}"
             )
+        if self.max_decisions < 1:
+            raise ConfigError(
+                f"{where}.duration_s: {self.duration_s} s rounds to 0 decision periods of "
+                f"{1.0 / self.policy_frequency} s (policy_frequency {self.policy_frequency} Hz); "
+                f"allowed at least one period, {1.0 / self.policy_frequency} s"
+            )
         lanes = self.road.lanes
         for path, lane in self._lane_refs():
             if lane is not None and not 0 <= lane < lanes:
                 raise ConfigError(f"{where}.{path}: lane {lane} does not exist; allowed 0..{lanes - 1}")
         if self.ego.actuator.model == "velocity_tracking" and self.action.mode != "velocity":
             raise ConfigError(
-                f"{where}.ego.actuator.model: 'velocity_tracking' needs action.mode 'velocity'"
+                f"{where}.ego.actuator.model: 'velocity_tracking' needs action.mode 'velocity', "
+                f"got {self.action.mode!r}"
             )
+        others = [(f"vehicles.{i}", v.actuator) for i, v in enumerate(self.vehicles)] + [("traffic", self.traffic.actuator)]
+        self.ego.actuator.check_used(f"{where}.ego.actuator", self.action.mode)
+        for path, actuator in others:
+            actuator.check_used(f"{where}.{path}.actuator", "acceleration")
+            if actuator.model == "velocity_tracking":
+                raise ConfigError(
+                    f"{where}.{path}.actuator.model: 'velocity_tracking' is for the ego's speed commands; "
+                    "scripted vehicles and traffic command accelerations (allowed: ideal, first_order)"
+                )
         self._check_geometry(where)
         self._check_event_time_from(where)
         self._check_randomization(where)
@@ -287,8 +335,7 @@ class ScenarioConfig:
         # 3/4 of a randomized reset's CPU (cut-in: 22 ms, 5.5 ms without them).
         data["randomization"] = []
         for r in self.randomization:
-            value = rng.uniform(r.low, r.high)
-            set_dotted(data, r.key, int(round(value)) if r.integer else float(value))
+            set_dotted(data, r.key, r.draw(rng))
         draw = from_dict(ScenarioConfig, data, where=f"{self.scenario} (randomized draw)")
         return replace(draw, randomization=self.randomization)
 
@@ -310,6 +357,11 @@ class ScenarioConfig:
             raise ConfigError(
                 f"{where}.ego.x_m: {self.ego.x_m} is off the road; allowed [{ROAD_START_X_M}, "
                 f"{length - ROAD_END_MARGIN_M}) (road.length_m {length} minus the {ROAD_END_MARGIN_M} m end margin)"
+            )
+        if self.stop_line.enabled and self.stop_line.x_m > length:
+            raise ConfigError(
+                f"{where}.stop_line.x_m: {self.stop_line.x_m} is beyond the end of the road; allowed [0, {length}] "
+                f"(road.length_m)"
             )
         bodies = [("ego", self.ego.lane, self.ego.x_m)]
         for i, v in enumerate(self.vehicles):
@@ -341,10 +393,10 @@ class ScenarioConfig:
         data = to_dict(self)
         data["randomization"] = []
         for i, r in enumerate(self.randomization):
-            for end in (r.low, r.high):
+            for end in r.ends:
                 probe = copy.deepcopy(data)
                 try:
-                    set_dotted(probe, r.key, round(end) if r.integer else float(end))
+                    set_dotted(probe, r.key, end)
                     from_dict(ScenarioConfig, probe, where=where)
                 except ConfigError as exc:
                     raise ConfigError(
@@ -367,7 +419,7 @@ class ScenarioConfig:
     @property
     def max_decisions(self) -> int:
         """Number of decision steps of a full episode (the time limit, counted in steps)."""
-        return int(round(self.duration_s * self.policy_frequency))
+        return nearest_steps(self.duration_s, 1.0 / self.policy_frequency)
 
 
 def _divisors(n: int) -> list[int]:

@@ -33,6 +33,11 @@ from av_mpc_env.actuators import (
 )
 from av_mpc_env.config import spec
 
+#: highway-env's speed cap (``Vehicle.MAX_SPEED``) [m/s]: :func:`integrate_bicycle` clips every
+#: vehicle's speed there, so no speed in a config may ask for more (a faster start would be
+#: clipped in the first step and read as a 750 m/s^2 deceleration in the metrics).
+MAX_SPEED_MPS = float(Vehicle.MAX_SPEED)
+
 
 def integrate_bicycle(vehicle: Vehicle, accel_mps2: float, steering_rad: float, dt_s: float) -> float:
     """One explicit-Euler step of highway-env's kinematic bicycle, without reversing.
@@ -139,7 +144,7 @@ class AccelSegment:
 
     t_s: float = spec(0.0, lo=0.0)
     accel_mps2: float = spec(0.0, lo=-20.0, hi=20.0)
-    until_speed_mps: float | None = spec(None, lo=0.0, hi=60.0)
+    until_speed_mps: float | None = spec(None, lo=0.0, hi=MAX_SPEED_MPS)
 
 
 @dataclass(frozen=True)

@@ -43,7 +43,7 @@ import scipy.sparse as sp
 from agents.am_mpc.config import load_am_config
 from agents.am_mpc.model import MotionModel
 from agents.am_mpc.mpc import AlternatingMinimization
-from agents.qp.backends import DAQP_SETTINGS, _one_blas_thread
+from agents.qp.backends import DAQP_SETTINGS, one_blas_thread
 
 BIG = 1e20  # DAQP's bounds beyond this are infinite
 #: one recorded QP: (H, f, A, bu, bl), ``n_b = len(bu) - len(A)`` simple bounds first
@@ -196,7 +196,7 @@ def main() -> None:
     parser.add_argument("--every", type=int, default=5, help="keep every k-th condensed layer QP")
     parser.add_argument("--quadprog-reg", type=float, default=1e-6, help="added to H's diagonal, x max diag(H)")
     args = parser.parse_args()
-    _one_blas_thread()  # as the dense backend runs
+    one_blas_thread()  # as the dense backend runs
     if args.problems is not None:
         problems = pickle.loads(args.problems.read_bytes())
     else:

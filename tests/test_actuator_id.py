@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import gymnasium as gym
 import numpy as np
 import pytest
 
+from agents import make_agent
 from agents.actuator_id import StepResponse, fit_first_order, identify_actuator, simulate_first_order
 
 
@@ -49,3 +51,18 @@ def test_the_am_module_path_still_works():
     from agents.am_mpc import sysid
 
     assert sysid.identify_actuator is identify_actuator
+
+
+def test_an_agent_identifies_the_drawn_lag_of_a_randomized_actuator():
+    """With the ego's lag among the randomized ranges, the copy env used to drop the draw and
+    the agent identified the nominal 0.5 s (reporting actuator_identified = 1)."""
+    env = gym.make("av_mpc_env/leader-braking-randomized-v0", config={
+        "observation": {"type": "scene"}, "randomization": [{"key": "ego.actuator.tau_s", "low": 0.1, "high": 1.0}]})
+    agent = make_agent("am-mpc")
+    for seed in (0, 1):
+        _obs, info = env.reset(seed=seed)
+        agent.reset(env.observation_space, env.action_space, info)
+        drawn = env.unwrapped.cfg.ego.actuator.tau_s
+        assert abs(drawn - 0.5) > 0.05  # seeds 0 and 1 draw 0.67 and 0.56 s
+        assert agent.stats().actuator_tau_s == pytest.approx(drawn, abs=0.01)
+    env.close()

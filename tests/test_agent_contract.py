@@ -80,3 +80,17 @@ def test_scene_agents_refuse_another_observation_at_reset_saying_what_to_do(obs_
         with pytest.raises(ValueError, match=r"reads the 'scene' observation.*config=\{'observation': \{'type': 'scene'\}\}"):
             agent.reset(env.observation_space, env.action_space, info)
     env.close()
+
+
+def test_acceleration_agents_refuse_velocity_commands_and_speed_agents_take_them() -> None:
+    """The speed-shaping agents and PD plan accelerations: on a speed channel their 0 m/s^2
+    would read as "stop" (measured before this check: the ego slowed from 11.1 to 0.6 m/s in
+    3 s on stop-line). They refuse at reset; the agents that command speeds accept."""
+    env = gym.make("av_mpc_env/stop-line-v0", config={"observation": {"type": "scene"}, "action": {"mode": "velocity"}})
+    _obs, info = env.reset(seed=0)
+    for name in ["pd", "speed-shaping-mpc", "speed-shaping-mpc-constant-slack", "mpc-no-penalty"]:
+        with pytest.raises(ValueError, match=r"commands accelerations, but the env's action.mode is 'velocity'"):
+            make_agent(name).reset(env.observation_space, env.action_space, info)
+    for name in ["idm", "am-mpc"]:
+        make_agent(name).reset(env.observation_space, env.action_space, info)
+    env.close()

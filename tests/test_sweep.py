@@ -95,7 +95,7 @@ def test_rows_carry_the_cell_and_match_across_executors_and_resume(tmp_path: Pat
         ({"env.ego.actuator.tau_x": [0.5]}, "unknown key(s) 'tau_x'"),
         ({"env.ego.actuator.tau_s": []}, "sweep.env.ego.actuator.tau_s: empty list"),
         ({"env.ego.actuator.tau_s": [0.5, -1.0]}, "env.ego.actuator.tau_s = -1.0 (scenario leader-braking)"),
-        ({"agent.nope_s": [1.0]}, "(agent idm): idm-follower config: unknown key(s) 'nope_s'"),
+        ({"agent.nope_s": [1.0]}, "(agent idm): idm / idm-follower config: unknown key(s) 'nope_s'"),
         ({"agent[nobody].x": [1]}, "no agent labelled 'nobody'"),
         ({"env.vehicles.4.x_m": [1.0]}, "vehicles.4: index out of range"),
         ({"tau_s": [0.5]}, "a sweep key is env.<path>, agent.<path> or agent[<label>].<path>"),

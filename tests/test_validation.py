@@ -225,10 +225,11 @@ def test_stepping_a_finished_episode_raises() -> None:
 
 
 def test_am_plan_leaving_the_road_is_a_failure_with_fallback() -> None:
-    """Leader-braking with the ego at twice the speed limit: the soft road bounds let the QP
-    swerve off the road; that plan now counts as a solver failure and a fallback."""
+    """Leader-braking with the ego at 40 m/s (highway-env's speed cap; the 50 m/s once given here
+    was clipped to it): the soft road bounds let the QP swerve off the road; that plan now
+    counts as a solver failure and a fallback."""
     env = gym.make("av_mpc_env/leader-braking-v0",
-                   config={"observation": {"type": "scene"}, "ego": {"speed_mps": 50.0}, "duration_s": 3.0})
+                   config={"observation": {"type": "scene"}, "ego": {"speed_mps": 40.0}, "duration_s": 3.0})
     agent = make_agent("am-mpc")
     obs, info = env.reset(seed=0)
     agent.reset(env.observation_space, env.action_space, info)

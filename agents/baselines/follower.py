@@ -22,7 +22,7 @@ import numpy as np
 
 from agents.base import AgentStats, action_scale_for
 from agents.lateral import lane_keeping_steering
-from av_mpc_env import SceneView
+from av_mpc_env import ActionScale, SceneView
 from av_mpc_env.config import from_dict, spec
 from av_mpc_env.scene import require_scene_space
 
@@ -51,6 +51,7 @@ class FollowerAgent:
     def __init__(self, config: FollowerConfig, name: str = "idm-follower") -> None:
         self.config = config
         self.name = name
+        self.scale: ActionScale | None = None
 
     def reset(self, observation_space: gym.Space, action_space: gym.Space, info: dict[str, Any]) -> None:
         require_scene_space(observation_space, self.name)
@@ -58,6 +59,7 @@ class FollowerAgent:
         self.returning = False
 
     def act(self, obs: Any) -> np.ndarray:
+        assert self.scale is not None, "call reset() first"
         view = SceneView(obs)
         lane_now = int(view.ego("lane"))
         lane_goal = self._lane_goal(view, lane_now)
@@ -157,4 +159,4 @@ def _neighbour(view: SceneView, lane: int, ahead: bool) -> tuple[float, float] |
 
 
 def make_follower(config: dict[str, Any]) -> FollowerAgent:
-    return FollowerAgent(from_dict(FollowerConfig, config, where="idm-follower config"))
+    return FollowerAgent(from_dict(FollowerConfig, config, where="idm / idm-follower config"))

@@ -208,7 +208,7 @@ class PiqpBackend:
         return BackendResult(z, ok, str(status), iters, time.perf_counter() - t0, native_time_s=native)
 
 
-def _one_blas_thread() -> None:
+def one_blas_thread() -> None:
     """Limit BLAS to one thread in this process (``threadpoolctl``, a dependency).
 
     Why: condensing a QP with parameter-dependent matrices costs a few dense products of
@@ -264,7 +264,7 @@ class DenseBackend:
         self.qp = qp
         self.condensed: Condensed | ParametricCondensed = Condensed(qp, eliminate)
         if not self.condensed.constant:
-            _one_blas_thread()
+            one_blas_thread()
         if not self.condensed.constant and eliminate is not None:
             try:  # matrices that change per solve: the structure is still classified once
                 self.condensed = ParametricCondensed(qp, eliminate, state_map=state_map)

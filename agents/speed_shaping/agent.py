@@ -33,7 +33,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from agents.base import AgentStats, action_scale_for
+from agents.base import AgentStats, action_scale_for, require_acceleration_mode
 from agents.safety import EmergencyBrake
 from agents.speed_shaping.actuation import (
     DeadTimePredictor,
@@ -99,6 +99,7 @@ class SpeedShapingAgent:
         """Read the action scale and decision period from the reset ``info``; clear the stats."""
         require_scene_space(observation_space, self.name)
         self.scale = action_scale_for(action_space, info)
+        require_acceleration_mode(self.scale, self.name)
         self.dt = float(info.get("dt_s", 0.1))
         self.lag = resolve_lag(self.cfg.actuator_model, self.cfg.sysid, info)  # identification, if asked
         self.predictor = DeadTimePredictor(self.lag, self.dt)

@@ -22,7 +22,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from agents.base import AgentStats, action_scale_for
+from agents.base import AgentStats, action_scale_for, require_acceleration_mode
 from agents.speed_shaping.actuation import lag_compensated_command, to_env_action
 from agents.speed_shaping.config import PDConfig
 from agents.speed_shaping.reference import build_reference, time_grid
@@ -46,6 +46,7 @@ class PDAgent:
     def reset(self, observation_space: gym.Space, action_space: gym.Space, info: dict) -> None:
         require_scene_space(observation_space, self.name)
         self.scale = action_scale_for(action_space, info)
+        require_acceleration_mode(self.scale, self.name)
         self.dt = float(info.get("dt_s", 0.1))
         self._e_prev = None
 

@@ -80,6 +80,12 @@ class ScenarioEnv(AbstractEnv):
             raise ConfigError(f"config: expected a mapping of overrides (or None), got {type(config).__name__} {config!r}")
         self._overrides = dict(config or {})
         if randomized is not None:
+            if self._overrides.get("randomized", randomized) != randomized:
+                raise ConfigError(
+                    f"config.randomized: {self._overrides['randomized']!r} conflicts with the env id's variant "
+                    f"(randomized={randomized}); use av_mpc_env/{self.scenario_name}"
+                    f"{'' if randomized else '-randomized'}-v0 instead"
+                )
             self._overrides["randomized"] = randomized
         self.base_cfg = load_scenario_config(self.scenario_name, self._overrides)
         self.cfg = self.base_cfg
@@ -104,8 +110,13 @@ class ScenarioEnv(AbstractEnv):
             raise ConfigError(f"config: expected a mapping of overrides (or None), got {type(config).__name__} {config!r}")
         if config:
             merged = deep_merge(self._overrides, config)
+            render_before = getattr(getattr(self, "base_cfg", None), "render", None)
             self.base_cfg = load_scenario_config(self.scenario_name, merged)  # raises before any change
             self._overrides = merged
+            viewer = getattr(self, "viewer", None)
+            if viewer is not None and self.base_cfg.render != render_before:
+                viewer.close()  # highway-env's viewer keeps its size and scaling: build a new one
+                self.viewer = None
         self._sync_highway_config()
         super().configure(None)
 
@@ -324,8 +335,17 @@ class ScenarioEnv(AbstractEnv):
         }
         if self.decision_steps == 0:  # reset: how to build a copy (e.g. to identify the actuator)
             info["env_id"] = self.spec.id if self.spec is not None else f"av_mpc_env/{self.scenario_name}-v0"
-            info["env_config"] = copy.deepcopy(self._overrides)
+            info["env_config"] = self._copy_overrides()
         return info
+
+    def _copy_overrides(self) -> dict[str, Any]:
+        """The overrides that rebuild this episode's ego: the env's, plus the ego actuator of
+        this episode's draw where the randomization changed it (an agent identifying the
+        actuator on a copy must see the drawn lag, not the nominal one)."""
+        overrides = copy.deepcopy(self._overrides)
+        if self.cfg.ego.actuator != self.base_cfg.ego.actuator:
+            overrides = deep_merge(overrides, {"ego": {"actuator": to_dict(self.cfg.ego.actuator)}})
+        return overrides
 
     # ------------------------------------------------------------------ rendering
     def render(self) -> np.ndarray | None:

@@ -3,7 +3,8 @@
 # asked to merge into lane 1 at 25 m/s through background traffic driven by highway-env's
 # IDM/MOBIL (`traffic`). Run it with
 #   av-mpc evaluate --scenario configs/scenarios/examples/highway-merge.yaml --agent idm --agent am-mpc
-# or register it in code: av_mpc_env.register_scenario("highway-merge.yaml").
+# or register it in code, from any directory:
+#   av_mpc_env.register_scenario(av_mpc_env.config_path("scenarios") / "examples" / "highway-merge.yaml")
 scenario: highway-merge
 duration_s: 20.0
 road: {lanes: 3, lane_width_m: 4.0, length_m: 1200.0, speed_limit_mps: 30.0}
