@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import re
 from importlib import metadata
 
 import pytest
@@ -37,3 +38,73 @@ def test_report_says_n_of_m_for_an_incomplete_run(tmp_path, capsys) -> None:
     text = capsys.readouterr().out
     assert text.startswith("INCOMPLETE: 1 of 2 episodes done") and "--resume" in text
     assert "INCOMPLETE: 1 of 2 episodes done" in (out / "report.md").read_text(encoding="utf-8")
+    # an interrupted randomized run with one seed so far is not "the same episode for every seed"
+    assert "the same episode for every seed" not in (out / "report.md").read_text(encoding="utf-8")
+
+
+def _write(path, text: str):
+    path.write_text(text, encoding="utf-8")
+    return str(path)
+
+
+@pytest.mark.parametrize(
+    ("agent_line", "message"),
+    [
+        ("{agent: pd, env: {action: {mode: velocity}}}", r"agent pd on cut-in: action.mode 'velocity', but pd commands acceleration"),
+        ("{agent: idm, env: {observation: {type: kinematics}}}", r"env observation.type 'kinematics' would be replaced"),
+        ("{agent: idm, label: '..'}", r"label '\.\.' cannot name a folder"),
+        ("{agent: idm, scenarios: [stop-line]}", r"experiment 'x' has no episode"),
+    ],
+)
+def test_a_run_that_cannot_do_what_it_says_stops_before_its_folder(tmp_path, capsys, agent_line: str, message: str) -> None:
+    exp = _write(tmp_path / "x.yaml", f"name: x\nscenarios: [cut-in]\nagents:\n  - {agent_line}\nepisodes: 1\n")
+    out = tmp_path / "run"
+    assert main(["evaluate", "--experiment", exp, "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert re.search(message, err) and "Traceback" not in err, err
+    assert not out.exists()
+
+
+def test_a_damaged_results_file_is_one_line_naming_it(tmp_path, capsys) -> None:
+    out = tmp_path / "run"
+    args = ["evaluate", "--scenario", "cut-in", "--agent", "idm", "--episodes", "1", "--quiet", "--no-figures", "--out", str(out)]
+    assert main(args) == 0
+    report, resume = ["report", str(out), "--no-figures"], [*args, "--resume"]
+    for name, text, uses in [("experiment.yaml", "{{{", (report, resume)), ("experiment.yaml", "- 1\n", (report, resume)),
+                             ("config/agent-idm.yaml", "{{", (resume,))]:  # a report does not read agent configs
+        original = (out / name).read_text(encoding="utf-8")
+        _write(out / name, text)
+        for argv in uses:
+            assert main(argv) == 2
+            err = capsys.readouterr().err
+            assert f"{name}: " in err and "the file is damaged" in err and err.count("\n") == 1, err
+        _write(out / name, original)
+    assert main(["report", str(out), "--no-figures"]) == 0
+
+
+def test_train_refuses_a_config_of_another_algorithm_before_training(tmp_path) -> None:
+    from agents.baselines.rl import train
+
+    with pytest.raises(ValueError, match=r"ppo-dr is a PPO config; train it with --algo ppo \(got --algo sac\)"):
+        train("sac", "cut-in", 10, 0, tmp_path, agent_config="ppo-dr")
+    with pytest.raises(ValueError, match=r"'idm' is not an RL agent config; choose one of ppo, ppo-dr, sac, sac-sde"):
+        train("ppo", "cut-in", 10, 0, tmp_path, agent_config="idm")
+    assert not any(tmp_path.iterdir())  # nothing saved (the shipped ppo-dr model would have been replaced)
+
+
+def test_run_experiment_refuses_a_string_for_a_list() -> None:
+    from agents.evaluation.api import run_experiment
+
+    with pytest.raises(TypeError, match=r"agents: expected a list of names, got 'idm'"):
+        run_experiment(scenarios=["cut-in"], agents="idm")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"workers: 0 is out of range"):
+        run_experiment(scenarios=["cut-in"], agents=["idm"], workers=0)
+
+
+def test_report_names_the_agents_a_figure_leaves_out(tmp_path, capsys) -> None:
+    out = tmp_path / "run"
+    assert main(["evaluate", "--scenario", "cut-in", "--agent", "idm", "--agent", "pd", "--quiet", "--out", str(out)]) == 0
+    (out / "traces" / "cut-in" / "pd" / "seed0.csv").unlink()
+    capsys.readouterr()
+    assert main(["report", str(out)]) == 0
+    assert "figures/cut-in_seed0.png leaves out pd" in capsys.readouterr().err

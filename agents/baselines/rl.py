@@ -257,6 +257,21 @@ def train_command(algo: str, scenario: str, seed: int = 0, agent_config: str | N
 
 
 # ---------------------------------------------------------------------------- training
+#: The registered RL agents and the algorithm of each (``train --config`` must match ``--algo``).
+RL_AGENT_ALGOS = {"ppo": "ppo", "ppo-dr": "ppo", "sac": "sac", "sac-sde": "sac"}
+
+
+def _check_agent_config(algo: str, agent_config: str) -> None:
+    """``agent_config`` must be an RL agent of ``algo``: a SAC model saved under ``ppo-dr``'s
+    name would replace the shipped PPO-DR model and fail at its first load."""
+    if agent_config not in RL_AGENT_ALGOS:
+        raise ValueError(f"--config: {agent_config!r} is not an RL agent config; choose one of "
+                         f"{', '.join(RL_AGENT_ALGOS)}")
+    if RL_AGENT_ALGOS[agent_config] != algo:
+        raise ValueError(f"--config: {agent_config} is a {RL_AGENT_ALGOS[agent_config].upper()} config; "
+                         f"train it with --algo {RL_AGENT_ALGOS[agent_config]} (got --algo {algo})")
+
+
 def make_training_env(
     scenario: str,
     randomized: bool = True,
@@ -297,9 +312,12 @@ def train(
         ``ppo-dr``: domain randomization, models ``ppo-dr-<scenario>-seed<seed>.zip``).
     """
     algo = _check_algo(algo)
-    cls = _algo_class(algo)
+    if not 0 <= seed < 2**32:
+        raise ValueError(f"seed: {seed} is out of range; allowed [0, 2**32 - 1]")
     if agent_config:
+        _check_agent_config(algo, agent_config)
         config = deep_merge(load_agent_config(agent_config), config or {})
+    cls = _algo_class(algo)
     cfg = load_rl_config(algo, config)
     tc = cfg.train
     budget = tc.total_timesteps if steps is None else int(steps)
@@ -577,7 +595,7 @@ def make_sac_sde(config: dict[str, Any]) -> ScenarioModelAgent:
 
 
 __all__ = [
-    "ALGOS", "LoadConfig", "PPOAgentConfig", "PPOTrainConfig", "RLAgent", "SACAgentConfig",
+    "ALGOS", "RL_AGENT_ALGOS", "LoadConfig", "PPOAgentConfig", "PPOTrainConfig", "RLAgent", "SACAgentConfig",
     "SACTrainConfig", "ScenarioModelAgent", "load_rl_agent", "load_rl_config", "make_ppo", "make_sac",
     "make_sac_sde", "make_training_env", "model_filename", "train", "train_command",
 ]

@@ -40,6 +40,11 @@ def run_experiment(
     """
     import pandas as pd  # noqa: PLC0415 (a highway-env dependency; only needed here)
 
+    for name, value in (("scenarios", scenarios), ("agents", agents)):
+        if isinstance(value, str) or not (value is None or all(isinstance(v, str) for v in value)):
+            raise TypeError(f"{name}: expected a list of names, got {value!r} (e.g. {name}=[{value!r}])")
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers: {workers!r} is out of range; allowed: an integer >= 1")
     exp = experiment if isinstance(experiment, Experiment) else load_experiment(experiment)
     exp = with_overrides(exp, scenarios, agents, episodes, seed, randomized)
     tasks = tasks_of(exp, all_traces=traces)

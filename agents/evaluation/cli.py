@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shlex
 import sys
 import time
@@ -153,6 +154,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         return {"evaluate": cmd_evaluate, "train": cmd_train, "report": cmd_report}[args.command](args)
+    except BrokenPipeError:  # `av-mpc report DIR | head`: the reader has what it wanted
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error at exit
+        return 0
     except (ConfigError, ValueError, OSError, RuntimeError) as exc:
         print(f"av-mpc {args.command}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
@@ -202,6 +206,7 @@ def resolved_configs(exp: Experiment, run: tuple[str, ...] | None = None,
     missing: list[str] = []  # train commands of the RL models the run needs and does not have
     for a in exp.agents:
         agent = make_agent(a.agent, a.config)  # unknown agent, bad config or missing rl:PATH fail here
+        check_agent_env(exp, a, agent)
         model_path = getattr(agent, "model_path", None)  # ppo / sac: one model per scenario
         train_command = getattr(agent, "train_command", None)
         if callable(model_path) and callable(train_command) and (run is None or a.name in run):
@@ -220,6 +225,33 @@ def resolved_configs(exp: Experiment, run: tuple[str, ...] | None = None,
             + " && \\\n  ".join(commands) + "\nthen run the same `av-mpc evaluate` command again"
         )
     return configs
+
+
+def check_agent_env(exp: Experiment, spec: Any, agent: Any) -> None:
+    """Refuse, before any episode, an env the agent cannot drive or a setting the runner would
+    override: an action mode the agent does not command (``action_modes``: the speed-shaping
+    agents and PD plan accelerations) and an ``observation.type`` other than the agent's own
+    (the runner always gives an agent the observation it reads)."""
+    from av_mpc_env import load_scenario_config  # noqa: PLC0415
+
+    modes = getattr(agent, "action_modes", ("acceleration", "velocity"))
+    own_obs = getattr(agent, "observation", "scene")
+    for s in exp.scenarios:
+        if not spec.runs_on(s):
+            continue
+        env = deep_merge(exp.env_config(s), spec.env)
+        mode = load_scenario_config(s, deep_merge(env, {"randomized": exp.randomized})).action.mode
+        if mode not in modes:
+            raise ConfigError(
+                f"agent {spec.name} on {s}: action.mode {mode!r}, but {spec.agent} commands {' or '.join(modes)}; "
+                f"drop the env's action.mode, or run it with another agent"
+            )
+        obs = env.get("observation", {}).get("type") if isinstance(env.get("observation"), dict) else None
+        if obs is not None and obs != own_obs:
+            raise ConfigError(
+                f"agent {spec.name} on {s}: env observation.type {obs!r} would be replaced by the agent's own "
+                f"({own_obs!r}: the runner gives every agent the observation it reads); drop observation.type"
+            )
 
 
 def with_videos(tasks: list[Any], exp: Experiment, out: Path) -> list[Any]:
@@ -259,9 +291,18 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     run, run_scenarios = select_agents(exp, args.only_agent), select_scenarios(exp, args.only_scenario)
     all_tasks = tasks_of(exp, all_traces=args.all_traces)  # the folder's rows: the whole experiment
     tasks = [t for t in all_tasks if t.agent.name in run and t.scenario in run_scenarios]
+    if not tasks:
+        raise ConfigError(
+            f"no episode to run: only {', '.join(run)} on {', '.join(run_scenarios)}, and those agents do not run "
+            "on those scenarios (their scenarios: lists)" if all_tasks else
+            f"experiment {exp.name!r} has no episode: no scenario, or no agent runs on its scenarios "
+            "(check scenarios: and each agent's scenarios:)"
+        )
     if args.video:
         tasks = with_videos(tasks, exp, out)
     validate_tasks(tasks)  # every sweep cell's config, before any file or episode
+    if args.resume and not (Path(out) / "experiment.yaml").exists() and not args.quiet:
+        print(f"note: {out} holds no run yet; --resume starts a new one there", file=sys.stderr)
     res = ResultsDir(out, sweep_columns(exp))
     res.start(to_dict(exp), resolved_configs(exp, run, run_scenarios), resume=args.resume)
     if exp.episodes > 1 and not args.quiet:
@@ -304,7 +345,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     summary = write_report(res.path, figures=not args.no_figures)
     if not args.quiet:
         print(comparison_table(summary))
-        print(f"\nresults in {res.path}/ (episodes.csv, summary.json, report.md, figures/{', videos/' if args.video else ''})")
+        files = ["episodes.csv", "summary.json", "report.md", *([] if args.no_figures else ["figures/"]),
+                 *(["videos/"] if args.video else [])]
+        print(f"\nresults in {res.path}/ ({', '.join(files)})")
     return 1 if errors else 0
 
 

@@ -168,6 +168,9 @@ class Experiment:
             raise ConfigError(f"{where}.agents: group {clash[0]!r} is also an agent label; rename one")
         files: dict[str, str] = {}
         for label in labels:  # config/agent-<label>.yaml and traces/<scenario>/<label>/
+            if safe_name(label).strip(".") == "":
+                raise ConfigError(f"{where}.agents: label {label!r} cannot name a folder (traces/<scenario>/<label>/); "
+                                  "use letters or digits")
             other = files.setdefault(safe_name(label), label)
             if other != label:
                 raise ConfigError(
@@ -328,7 +331,8 @@ def with_overrides(
         return from_dict(Experiment, {**fields, **data}, where="command line")
     except ConfigError as exc:
         message = str(exc)
-        for key, flag in (("episodes", "--episodes"), ("seed", "--seed"), ("scenarios", "--scenario"), ("agents", "--agent")):
+        for key, flag in (("episodes", "--episodes"), ("seed", "--seed"), ("scenarios", "--scenario"), ("agents", "--agent"),
+                          ("reference", "--reference"), ("randomized", "--randomized")):
             message = message.replace(f"command line.{key}", flag)
         raise ConfigError(message) from None
 

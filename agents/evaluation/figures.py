@@ -22,6 +22,7 @@ the same lateral scenarios, dots every second.
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -91,7 +92,9 @@ def make_figures(res: ResultsDir, experiment: dict[str, Any], summary: dict[str,
 
     matplotlib.use("Agg")
     seeds = experiment.get("trace_seeds") or [experiment["seed"]]
-    crashed = {(r["scenario"], r["agent"], int(r["seed"])) for r in res.read_rows() if r.get("collision", 0) > 0}
+    rows = res.read_rows()
+    crashed = {(r["scenario"], r["agent"], int(r["seed"])) for r in rows if r.get("collision", 0) > 0}
+    ran = {(r["scenario"], r["agent"], int(r["seed"])) for r in rows}
     files = []
     for scenario, by_agent in summary.items():
         scene = Scene.of(res, scenario, tuple(by_agent))
@@ -100,6 +103,10 @@ def make_figures(res: ResultsDir, experiment: dict[str, Any], summary: dict[str,
             traces = {a: t for a, t in read.items() if t is not None and len(t["t_s"])}
             if not traces:
                 continue
+            lost = [a for a, t in read.items() if t is None and (scenario, a, seed) in ran]
+            if lost:  # a trace deleted (or damaged) after its episode ran: say who is missing
+                print(f"warning: figures/{scenario}_seed{seed}.png leaves out {', '.join(lost)}: their episode "
+                      f"ran but its trace under {res.path / 'traces'} is missing or damaged", file=sys.stderr)
             collided = {a for a in traces if (scenario, a, seed) in crashed}
             lateral = changes_lane(traces, scene)
             out = res.path / "figures" / f"{scenario}_seed{seed}.png"

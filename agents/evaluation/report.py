@@ -324,7 +324,9 @@ def write_report(path: str | Path, figures: bool = True) -> dict[str, Any]:
     for note in res.damage():  # the report skips them; `av-mpc evaluate --resume` repairs the file
         print(f"warning: {res.episodes_csv}: {note}", file=sys.stderr)
     if not rows:
-        raise ValueError(f"{res.episodes_csv} has no finished episode yet")
+        failed = res.final_errors()
+        raise ValueError(f"{res.episodes_csv} has no finished episode yet" + (
+            f": all {len(failed)} episodes that ran failed (see {res.path / 'errors.jsonl'})" if failed else ""))
     summary = summarize(rows)
     reference = reference_agent(experiment, rows)
     paired = paired_differences(rows, reference)
@@ -339,7 +341,7 @@ def write_report(path: str | Path, figures: bool = True) -> dict[str, Any]:
     md = [f"# {experiment.get('name', 'experiment')}", "", experiment.get("description", "").strip(), "",
           f"**{progress_line(res.path)}.**", "",
           f"{len(rows)} episodes, {len(errors)} errors (failed episodes without a row; errors.jsonl). Randomized variants: {experiment.get('randomized')}. "
-          f"{seeds_text(experiment, rows)}", "",
+          f"{seeds_text(experiment, rows, res)}", "",
           "Intervals: 95 % Student t for means (none at n = 1), Wilson for the collision rate.", "",
           comparison_table(summary), "",
           f"## Paired differences to {reference}", "",
@@ -372,13 +374,29 @@ def _across_section(across: dict[str, dict[str, dict[str, Any]]]) -> list[str]:
             training_seed_table(across), ""]
 
 
-def seeds_text(experiment: dict[str, Any], rows: list[dict[str, Any]]) -> str:
-    """Which seeds ran, naming the scenarios that ran once because they do not depend on it."""
+def seeds_text(experiment: dict[str, Any], rows: list[dict[str, Any]], res: ResultsDir) -> str:
+    """Which seeds ran, naming the scenarios that ran once because they do not depend on it
+    (by their saved config: in an interrupted run a randomized scenario may have one seed so far)."""
     first, episodes = int(experiment["seed"]), int(experiment["episodes"])
     text = f"Seeds {first}..{first + episodes - 1}." if episodes > 1 else f"Seed {first}."
     once = [s for s in dict.fromkeys(r["scenario"] for r in rows)
-            if episodes > 1 and len({r["seed"] for r in rows if r["scenario"] == s}) == 1]
+            if episodes > 1 and len({r["seed"] for r in rows if r["scenario"] == s}) == 1
+            and not _seed_matters(res, s)]
     if once:
         text += (f" {', '.join(once)}: the same episode for every seed (default variant, no background "
                  f"traffic), run once: n = 1.")
     return text
+
+
+def _seed_matters(res: ResultsDir, scenario: str) -> bool:
+    """Whether the run's saved config of ``scenario`` draws a new episode per seed (False when
+    the config was not saved or is damaged: the rows are then the only evidence)."""
+    from agents.evaluation.experiment import seed_matters  # noqa: PLC0415
+    from av_mpc_env.config import ConfigError, from_dict  # noqa: PLC0415
+    from av_mpc_env.env_config import ScenarioConfig  # noqa: PLC0415
+
+    try:
+        saved = res.saved_config(f"scenario-{scenario}")
+        return bool(saved) and seed_matters(from_dict(ScenarioConfig, saved, where=f"config/scenario-{scenario}.yaml"))
+    except ConfigError:
+        return False

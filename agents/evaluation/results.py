@@ -50,6 +50,7 @@ import yaml
 from agents.evaluation import sweep
 from agents.evaluation.experiment import safe_name
 from agents.evaluation.runner import COLUMNS, KEY_COLUMNS, EpisodeResult, EpisodeTask
+from av_mpc_env.config import ConfigError, load_yaml
 from av_mpc_env.metrics import TRACE_FIELDS
 
 _INT_COLUMNS = {"seed", "randomized", "decision_steps"}
@@ -93,7 +94,7 @@ class ResultsDir:
                 raise FileExistsError(
                     f"{self.path} already holds a run; pass --resume to complete it, or choose another --out"
                 )
-            previous = yaml.safe_load(exp_file.read_text(encoding="utf-8"))
+            previous = _read_mapping(exp_file)
             if previous != _plain(experiment):
                 raise ValueError(
                     f"{self.path} holds a different experiment; cannot --resume it with these arguments "
@@ -123,8 +124,7 @@ class ResultsDir:
         """The resolved config ``name`` (``scenario-<s>``, ``agent-<label>``) saved with the run;
         ``{}`` if it was not saved."""
         path = self.config_path(name)
-        data = yaml.safe_load(path.read_text(encoding="utf-8")) if path.exists() else None
-        return data if isinstance(data, dict) else {}
+        return _read_mapping(path) if path.exists() else {}
 
     def _check_saved_config(self, name: str, cfg: dict[str, Any]) -> None:
         """Refuse a resume whose resolved scenario or agent config differs from the saved one."""
@@ -132,7 +132,7 @@ class ResultsDir:
         fix = "restore the configs of that run, or start a new run with another --out"
         if not target.exists():
             raise ValueError(f"cannot --resume {self.path}: it has no saved {target.relative_to(self.path)}; {fix}")
-        saved = yaml.safe_load(target.read_text(encoding="utf-8"))
+        saved = _read_mapping(target)
         now = _plain(cfg)
         if saved != now:
             raise ValueError(
@@ -344,7 +344,24 @@ class ResultsDir:
         path = self.path / "experiment.yaml"
         if not path.exists():
             raise FileNotFoundError(f"{self.path} is not a results directory (no experiment.yaml)")
-        return yaml.safe_load(path.read_text(encoding="utf-8"))
+        data = _read_mapping(path)
+        for key in ("seed", "episodes"):
+            if isinstance(data.get(key), bool) or not isinstance(data.get(key), int):
+                raise ConfigError(f"{path}: {key!r} must be an integer, got {data.get(key)!r}; {_DAMAGED}")
+        return data
+
+
+#: What to do about a damaged file of a results directory (the run wrote it; nothing rebuilds it).
+_DAMAGED = "the file is damaged: restore it from a copy, or run the experiment again into another --out"
+
+
+def _read_mapping(path: Path) -> dict[str, Any]:
+    """A YAML mapping the run saved; a one-line ConfigError naming the file (and the line of a
+    YAML error) if it is damaged."""
+    try:
+        return load_yaml(path)
+    except ConfigError as exc:
+        raise ConfigError(f"{exc}; {_DAMAGED}") from None
 
 
 def _parse_row(raw: dict[str, str]) -> dict[str, Any]:

@@ -69,6 +69,7 @@ class SpeedShapingAgent:
     """One speed-shaping MPC agent; ``slack`` is ``multiple``, ``constant`` or ``none``."""
 
     observation = "scene"
+    action_modes = ("acceleration",)  # it plans accelerations (checked before a run and at reset)
 
     def __init__(self, cfg: SpeedShapingConfig, slack: str) -> None:
         self.cfg, self.slack, self.name = cfg, slack, cfg.name

@@ -35,6 +35,7 @@ class PDAgent:
     """Eq. (17) on the combined CC/ACC target acceleration."""
 
     observation = "scene"
+    action_modes = ("acceleration",)  # it plans accelerations (checked before a run and at reset)
 
     def __init__(self, cfg: PDConfig) -> None:
         self.cfg, self.name = cfg, cfg.name
