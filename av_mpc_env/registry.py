@@ -151,7 +151,8 @@ def resolve_scenario(ref: str, base_dir: str | Path | None = None) -> tuple[str,
         if path.is_file():
             path = path.resolve()
             return register_scenario(path), str(path)
-    raise ConfigError(f"scenario file not found: {ref} (looked in {', '.join(map(str, candidates))})")
+    looked = dict.fromkeys(str(p.resolve()) for p in candidates)  # an absolute ref is one place, not three
+    raise ConfigError(f"scenario file not found: {ref} (looked in {', '.join(looked)})")
 
 
 def _stem(path: Path) -> str:

@@ -337,9 +337,10 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
                 bar.update()
     except KeyboardInterrupt as exc:
         what = getattr(exc, "signal_name", "SIGINT")
-        print(f"\n{what}: stopped; {kept} of {len(tasks)} episodes are saved in {res.episodes_csv}, "
-              f"the rest were cancelled.\ncomplete the run with: {resume_command(args.argv, res.path)}",
-              file=sys.stderr)
+        saved = (f"{kept} of {len(tasks)} episodes are saved in {res.episodes_csv}" if kept else
+                 f"no episode of {len(tasks)} had finished")
+        print(f"\n{what}: stopped; {saved}, the rest were cancelled.\n"
+              f"complete the run with: {resume_command(args.argv, res.path)}", file=sys.stderr)
         return EXIT_INTERRUPTED
     res.finalize([t.key for t in all_tasks])  # keeps the rows of agents run in other parts
     summary = write_report(res.path, figures=not args.no_figures)

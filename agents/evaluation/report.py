@@ -312,7 +312,7 @@ def progress_line(path: str | Path) -> str:
         return f"{done} episodes done{failed}"
     if done < total:
         return (f"INCOMPLETE: {done} of {total} episodes done{failed}; complete the run with "
-                f"av-mpc evaluate <same arguments> --out {res.path} --resume")
+                f"av-mpc evaluate <the same arguments, without --only-agent or --only-scenario> --out {res.path} --resume")
     return f"{done} of {total} episodes done{failed}"
 
 

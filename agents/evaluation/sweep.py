@@ -265,23 +265,23 @@ def validate_tasks(tasks: list[Any]) -> None:
     for task in tasks:
         if not task.sweep and not task.agent.env:
             continue
-        where = ", ".join(f"{c[len(COLUMN_PREFIX):]} = {v!r}" for c, v in task.sweep) or "(no sweep)"
-        if task.agent.env:
-            where += f", env of agent {task.agent.name}"
+        cell = ", ".join(f"{c[len(COLUMN_PREFIX):]} = {v!r}" for c, v in task.sweep)
+        parts = ([f"sweep cell {cell}"] if cell else []) + ([f"env of agent {task.agent.name}"] if task.agent.env else [])
+        where = ", ".join(parts)
         env_key = json.dumps([task.scenario, task.env_config, task.randomized], sort_keys=True, default=str)
         if env_key not in seen_env:
             seen_env.add(env_key)
             try:
                 load_scenario_config(task.scenario, deep_merge(task.env_config, {"randomized": task.randomized}))
             except ConfigError as exc:
-                raise ConfigError(f"sweep cell {where} (scenario {task.scenario}): {exc}") from None
+                raise ConfigError(f"{where} (scenario {task.scenario}): {exc}") from None
         agent_key = json.dumps([task.agent.agent, task.agent.config], sort_keys=True, default=str)
         if agent_key not in seen_agent and any(c.startswith(COLUMN_PREFIX + "agent") for c, _ in task.sweep):
             seen_agent.add(agent_key)
             try:
                 make_agent(task.agent.agent, task.agent.config)
             except (ConfigError, ValueError, TypeError) as exc:
-                raise ConfigError(f"sweep cell {where} (agent {task.agent.name}): {exc}") from None
+                raise ConfigError(f"{where} (agent {task.agent.name}): {exc}") from None
 
 
 def episode_count(exp: Experiment, total: int, done: int = 0) -> str:
