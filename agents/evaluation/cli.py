@@ -337,6 +337,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
                 bar.update()
     except KeyboardInterrupt as exc:
         what = getattr(exc, "signal_name", "SIGINT")
+        kept = len(res.done_keys() & {t.key for t in tasks})  # from the file: a row may be in before the count
         saved = (f"{kept} of {len(tasks)} episodes are saved in {res.episodes_csv}" if kept else
                  f"no episode of {len(tasks)} had finished")
         print(f"\n{what}: stopped; {saved}, the rest were cancelled.\n"
