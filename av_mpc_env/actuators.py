@@ -67,7 +67,7 @@ class ActuatorConfig:
         """Refuse a setting this model ignores for commands in ``mode``, so that nothing is
         silently dropped: ``ideal`` has no lag, dead time or jerk limit, and ``first_order`` in
         velocity mode lags the speed, where a jerk limit would add an order to the response."""
-        default = ActuatorConfig()
+        default = _DEFAULT_ACTUATOR
         if self.model == "ideal":
             for key, ignored in (("tau_s", self.tau_s != default.tau_s), ("dead_time_s", self.dead_time_s > 0.0)):
                 if ignored:
@@ -82,6 +82,9 @@ class ActuatorConfig:
                 f"{self.model!r} in {mode} mode; jerk limits apply to first_order in acceleration mode "
                 "and to velocity_tracking (or leave the default)"
             )
+
+
+_DEFAULT_ACTUATOR = ActuatorConfig()
 
 
 @dataclass(frozen=True)

@@ -113,11 +113,24 @@ def _over_section_default(f: dataclasses.Field, value: Any) -> Any:
     """A partial mapping for a section whose default differs from its class's defaults (e.g.
     a scripted vehicle's ``actuator``, ``ideal``) fills in from the section's default, not the
     class's: ``traffic.actuator: {tau_s: 0.3}`` must not switch the model to ``first_order``."""
-    if isinstance(value, dict) and f.default_factory is not dataclasses.MISSING:
-        default = f.default_factory()
-        if dataclasses.is_dataclass(default) and not isinstance(default, type):
-            return deep_merge(to_dict(default), value)
+    if isinstance(value, dict):
+        default = _own_section_default(f)
+        if default is not None:
+            return deep_merge(default, value)
     return value
+
+
+@functools.cache
+def _own_section_default(f: dataclasses.Field) -> dict[str, Any] | None:
+    """The plain data of a section field's default where it is not its class's own default
+    (None otherwise, or for a field that is not a section): computed once per field, since
+    configs are built at every randomized reset."""
+    if f.default_factory is dataclasses.MISSING:
+        return None
+    default = f.default_factory()
+    if not dataclasses.is_dataclass(default) or isinstance(default, type) or default == type(default)():
+        return None
+    return to_dict(default)
 
 
 @functools.cache
@@ -201,17 +214,17 @@ def _convert(tp: Any, value: Any, path: str) -> Any:
         if not isinstance(value, bool):
             raise ConfigError(f"{path}: expected true or false, got {value!r}")
         return value
-    if tp is int:  # numpy integers too (numbers.Integral), kept as plain ints
-        if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+    if tp is int:  # numpy integers too (numbers.Integral, a slower check: plain ints first), kept as plain ints
+        if type(value) is not int and (isinstance(value, bool) or not isinstance(value, numbers.Integral)):
             raise ConfigError(f"{path}: expected an integer, got {value!r}")
         return int(value)
-    if tp is float:  # numpy floats and integers too (numbers.Real)
-        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+    if tp is float:  # numpy floats and integers too (numbers.Real, a slower check: plain numbers first)
+        if type(value) not in (float, int) and (isinstance(value, bool) or not isinstance(value, numbers.Real)):
             raise ConfigError(f"{path}: expected a number, got {value!r}")
         value = float(value)
         if math.isnan(value):
             raise ConfigError(f"{path}: expected a number, got NaN")
-        return float(value)  # infinity is refused by _check_range unless the field allows it
+        return value  # infinity is refused by _check_range unless the field allows it
     if tp is str:
         if not isinstance(value, str):
             raise ConfigError(f"{path}: expected a string, got {value!r}")

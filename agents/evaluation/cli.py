@@ -206,7 +206,7 @@ def resolved_configs(exp: Experiment, run: tuple[str, ...] | None = None,
     missing: list[str] = []  # train commands of the RL models the run needs and does not have
     for a in exp.agents:
         agent = make_agent(a.agent, a.config)  # unknown agent, bad config or missing rl:PATH fail here
-        check_agent_env(exp, a, agent)
+        check_agent_env(exp, a, agent, configs)
         model_path = getattr(agent, "model_path", None)  # ppo / sac: one model per scenario
         train_command = getattr(agent, "train_command", None)
         if callable(model_path) and callable(train_command) and (run is None or a.name in run):
@@ -227,11 +227,16 @@ def resolved_configs(exp: Experiment, run: tuple[str, ...] | None = None,
     return configs
 
 
-def check_agent_env(exp: Experiment, spec: Any, agent: Any) -> None:
+def check_agent_env(exp: Experiment, spec: Any, agent: Any, scenario_configs: dict[str, dict[str, Any]]) -> None:
     """Refuse, before any episode, an env the agent cannot drive or a setting the runner would
     override: an action mode the agent does not command (``action_modes``: the speed-shaping
     agents and PD plan accelerations) and an ``observation.type`` other than the agent's own
-    (the runner always gives an agent the observation it reads)."""
+    (the runner always gives an agent the observation it reads).
+
+    :param scenario_configs: the run's resolved scenario configs (``scenario-<s>``, plain
+        data): an agent without its own ``env`` drives these; one with it gets its config
+        loaded (and validated) here, also when ``--only-agent`` leaves it out of this part.
+    """
     from av_mpc_env import load_scenario_config  # noqa: PLC0415
 
     modes = getattr(agent, "action_modes", ("acceleration", "velocity"))
@@ -240,7 +245,8 @@ def check_agent_env(exp: Experiment, spec: Any, agent: Any) -> None:
         if not spec.runs_on(s):
             continue
         env = deep_merge(exp.env_config(s), spec.env)
-        mode = load_scenario_config(s, deep_merge(env, {"randomized": exp.randomized})).action.mode
+        mode = (load_scenario_config(s, deep_merge(env, {"randomized": exp.randomized})).action.mode if spec.env
+                else scenario_configs[f"scenario-{s}"]["action"]["mode"])
         if mode not in modes:
             raise ConfigError(
                 f"agent {spec.name} on {s}: action.mode {mode!r}, but {spec.agent} commands {' or '.join(modes)}; "
@@ -326,13 +332,11 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         res.record_error(task, exc)
         tqdm.write(f"episode {task.key} failed: {type(exc).__name__}: {exc} (see {res.path / 'errors.jsonl'})")
 
-    kept = len(tasks) - len(todo)
     try:
-        with stop_on_signals(), progress_bar(total=len(tasks), initial=kept, unit="ep", disable=args.quiet,
+        with stop_on_signals(), progress_bar(total=len(tasks), initial=len(tasks) - len(todo), unit="ep", disable=args.quiet,
                                              desc=f"{exp.name} [{executor} x{workers or 'cluster'}]") as bar:
             for result in run_tasks(todo, executor, workers, on_error, ray_options):
                 res.append(result)
-                kept += 1
                 bar.set_postfix_str(f"{result.task.scenario}/{result.task.agent.name}/seed{result.task.seed}", refresh=False)
                 bar.update()
     except KeyboardInterrupt as exc:
