@@ -302,3 +302,11 @@ def test_command_step_cost_pulls_the_first_command_to_the_last_one():
     assert j_after <= j_before + 1e-6 * abs(j_before)
     # no command issued yet: measured speed instead
     assert replace(inst, last_command=float("nan")).previous_command == inst.v0
+
+
+@pytest.mark.parametrize(("dead_time_s", "steps"), [(0.15, 2), (0.25, 3), (0.05, 1), (0.3, 3), (0.0, 0)])
+def test_dead_time_steps_round_halves_up_as_the_environment(dead_time_s: float, steps: int) -> None:
+    """The model's dead time in decision steps is the environment's rule (nearest, halves
+    up): Python's round gave 0.15 s at 0.1 s steps 1 step (0.15 / 0.1 = 1.4999...) and 0.25 s 2."""
+    cfg = load_am_config({"actuator": {"model": "first_order", "tau_s": 0.5, "dead_time_s": dead_time_s}})
+    assert MotionModel(cfg).delay_steps == steps

@@ -62,6 +62,7 @@ from agents.base import AgentStats, action_scale_for
 from agents.lateral import steering_for_yaw_rate
 from agents.safety import EmergencyBrake
 from av_mpc_env.action_scale import ActionScale
+from av_mpc_env.config import nearest_steps
 from av_mpc_env.scene import VEH, SceneView, require_scene_space
 
 
@@ -102,7 +103,7 @@ class AMAgent:
         require_scene_space(observation_space, self.name)
         self.scale = action_scale_for(action_space, info)
         dt = float(info.get("dt_s", self.config.dt_s))
-        self.decision_steps = max(1, int(round(dt / self.config.dt_s)))
+        self.decision_steps = max(1, nearest_steps(dt, self.config.dt_s))
         if self.config.actuator.model == "identified":
             env_id = self.config.sysid.env_id or info.get("env_id")
             env_config = self.config.sysid.env_config or info.get("env_config")

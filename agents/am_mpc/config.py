@@ -41,7 +41,8 @@ class AMActuatorModelConfig:
         i.e. v[i+1] = v_c[i] (piecewise-constant acceleration over one step).
       * ``first_order`` — the paper's proposed eq. (3) in our form:
         v[i+1] = alpha v[i] + (1 - alpha) v_c[i - d], alpha = exp(-dt / tau), with ``tau_s``
-        and ``dead_time_s`` (d = round(dead_time / dt) steps) taken from this config.
+        and ``dead_time_s`` (d = dead_time / dt steps, the nearest whole number, halves up as in the
+        environment: :func:`av_mpc_env.config.nearest_steps`) taken from this config.
       * ``identified`` — first_order with tau and dead time fitted by :mod:`agents.actuator_id`
         on a copy of the environment at the first :meth:`reset` (``tau_s`` is the fallback if
         the identification cannot run, e.g. no env id in the reset info).

@@ -49,6 +49,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from agents.am_mpc.config import AMConfig
+from av_mpc_env.config import nearest_steps
 
 
 @dataclass(frozen=True)
@@ -192,7 +193,7 @@ class MotionModel:
         dead = act.dead_time_s if dead_time_s is None else dead_time_s
         self.tau_s = tau
         self.alpha = 0.0 if self.actuator == "none" else math.exp(-self.dt / tau)
-        self.delay_steps = 0 if self.actuator == "none" else int(round(dead / self.dt))
+        self.delay_steps = 0 if self.actuator == "none" else nearest_steps(dead, self.dt)
         self.limits = config.limits
         self.heading_chain = heading_chain(self.dt, self.N)
         self.actuator_chain = actuator_chain(self.alpha, self.N)
