@@ -49,6 +49,31 @@ def test_same_seed_same_episode(scenario: str, randomized: bool) -> None:
             np.testing.assert_array_equal(a["scene"][key], b["scene"][key])
 
 
+def _seeded_samples(env: gym.Env) -> list[np.ndarray]:
+    env.action_space.seed(123)
+    env.observation_space.seed(123)
+    env.reset(seed=0)
+    env.reset(seed=1)
+    return [env.action_space.sample() for _ in range(3)] + [
+        gym.spaces.flatten(env.observation_space, env.observation_space.sample())
+    ]
+
+
+def test_seeded_spaces_survive_reset_and_a_changed_space_is_new() -> None:
+    """``env.action_space.seed(123)`` before ``reset()`` gives the same samples in two envs (the
+    spaces were rebuilt, unseeded, at every reset); a reset that changes a space replaces it."""
+    first, second = (_seeded_samples(gym.make(av_mpc_env.env_id("cut-in"))) for _ in range(2))
+    for a, b in zip(first, second):
+        np.testing.assert_array_equal(a, b)
+    env = gym.make(av_mpc_env.env_id("cut-in"))
+    env.reset(seed=0)
+    space = env.observation_space
+    env.reset(seed=0)
+    assert env.observation_space is space
+    env.reset(seed=0, options={"config": {"observation": {"vehicles_count": 3}}})
+    assert env.observation_space != space
+
+
 @pytest.mark.parametrize("scenario", SCENARIOS)
 def test_randomized_variant_draws_from_the_seed(scenario: str) -> None:
     env = gym.make(av_mpc_env.env_id(scenario, randomized=True))

@@ -28,6 +28,7 @@ from __future__ import annotations
 import copy
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 from highway_env.envs.common.abstract import AbstractEnv
 from highway_env.envs.common.observation import KinematicObservation
@@ -171,8 +172,10 @@ class ScenarioEnv(AbstractEnv):
             self.observation_type = KinematicObservation(
                 self, vehicles_count=self.cfg.observation.vehicles_count, see_behind=True
             )
-        self.observation_space = self.observation_type.space()
-        self.action_space = self.action_type.space()
+        # highway-env rebuilds the spaces at every reset; an unchanged space keeps its object, so
+        # that a user's env.action_space.seed(123) survives reset() as in other Gymnasium envs
+        self.observation_space = _kept(getattr(self, "observation_space", None), self.observation_type.space())
+        self.action_space = _kept(getattr(self, "action_space", None), self.action_type.space())
 
     @property
     def action_scale(self) -> ActionScale:
@@ -355,3 +358,8 @@ class ScenarioEnv(AbstractEnv):
             self.viewer = ScenarioViewer(self)
         return super().render()
 
+
+def _kept(old: gym.Space | None, new: gym.Space) -> gym.Space:
+    """``old`` if it describes the same data as ``new`` (same type, shape, dtype and bounds:
+    its seeded random generator is kept), else ``new``."""
+    return old if old is not None and type(old) is type(new) and old == new else new
