@@ -8,6 +8,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import yaml
+from matplotlib.text import Text
 
 import av_mpc_env
 from agents.evaluation.cli import main
@@ -77,6 +78,24 @@ def test_jerk_axis_from_data_with_clipped_peak_annotated(run) -> None:
     lo, hi = ax.get_ylim()
     assert hi < 50 * lim and lo == -hi
     assert any("clipped" in t.get_text() and "peak" in t.get_text() for t in ax.texts)
+
+
+def test_clipped_peak_labels_close_in_time_do_not_overlap(run) -> None:
+    """Two agents peaking 0.1 s apart: their labels were drawn at the peaks, one over the other."""
+    scene = Scene.of(run, "fig-lane")  # 4 s: two spikes stay above the axis' 99.5th percentile
+    base = dict(_traces(run, "fig-lane")["idm"])
+    lim = jerk_limit({"idm": base}, scene.bands["comfort_jerk_mps3"])
+    traces = {}
+    for name, i in (("a", 10), ("b", 15)):
+        tr = dict(base)
+        tr["jerk_mps3"] = tr["jerk_mps3"].copy()
+        tr["jerk_mps3"][i] = -50 * lim
+        traces[name] = tr
+    fig = time_figure(traces, scene, set(), False, "t")
+    fig.canvas.draw()
+    # the label boxes (the Annotation's own extent includes its arrow)
+    boxes = [Text.get_window_extent(t) for t in fig.axes[3].texts if "clipped" in t.get_text()]
+    assert len(boxes) == 2 and not boxes[0].overlaps(boxes[1])
 
 
 def test_videos_real_time_and_linked(run) -> None:

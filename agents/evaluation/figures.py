@@ -228,16 +228,27 @@ def _bands(ax_a: Any, ax_j: Any, bands: dict[str, Any]) -> None:
 
 
 def _jerk_axis(ax: Any, traces: dict[str, Trace], colors: dict[str, Any], band: tuple[float, float]) -> None:
-    """Scale the jerk axis to the data and annotate each agent's peak beyond it."""
+    """Scale the jerk axis to the data and annotate each agent's peak beyond it.
+
+    The labels are stacked in the axis' left corner on the peak's side (top for positive
+    peaks, bottom for negative), in time order, each with an arrow to its clipped peak: placed
+    at the peaks they overlapped when two agents peaked close in time.
+    """
     lim = jerk_limit(traces, band)
     ax.set_ylim(-lim, lim)
+    peaks = []
     for name, tr in traces.items():
         j = np.where(np.isfinite(tr["jerk_mps3"]), tr["jerk_mps3"], 0.0)
         i = int(np.argmax(np.abs(j)))
         if abs(j[i]) > lim:
-            y = 0.92 * lim * np.sign(j[i])
-            ax.annotate(f"{name}: peak {j[i]:.3g} m/s³ at {tr['t_s'][i]:.2f} s (clipped)", (tr["t_s"][i], y),
-                        fontsize=6.5, color=colors[name], ha="left", va="center",
+            peaks.append((float(tr["t_s"][i]), float(j[i]), name))
+    for side in (1.0, -1.0):
+        stack = sorted(p for p in peaks if np.sign(p[1]) == side)
+        for k, (t_s, jerk, name) in enumerate(stack):
+            ax.annotate(f"{name}: peak {jerk:.3g} m/s³ at {t_s:.2f} s (clipped)", (t_s, 0.97 * lim * side),
+                        xytext=(0.01, 0.5 + side * (0.45 - 0.13 * k)), textcoords="axes fraction", fontsize=6.5,
+                        color=colors[name], ha="left", va="top" if side > 0 else "bottom",
+                        arrowprops={"arrowstyle": "->", "color": colors[name], "lw": 0.7},
                         bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": colors[name], "alpha": 0.8})
 
 
