@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import pickle
 import warnings
 from pathlib import Path
 
@@ -72,6 +73,20 @@ def test_seeded_spaces_survive_reset_and_a_changed_space_is_new() -> None:
     assert env.observation_space is space
     env.reset(seed=0, options={"config": {"observation": {"vehicles_count": 3}}})
     assert env.observation_space != space
+
+
+def test_env_pickles_after_render_and_continues_the_same_episode() -> None:
+    """pickle failed after render() ('cannot pickle WorldSurface'); the copy steps as the original."""
+    env = gym.make(av_mpc_env.env_id("cut-in"), render_mode="rgb_array").unwrapped
+    env.reset(seed=0)
+    env.render()
+    copy = pickle.loads(pickle.dumps(env))
+    action = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
+    for _ in range(3):
+        obs, copy_obs = env.step(action)[0], copy.step(action)[0]
+        np.testing.assert_array_equal(gym.spaces.flatten(env.observation_space, obs),
+                                      gym.spaces.flatten(copy.observation_space, copy_obs))
+    assert copy.render().shape == env.render().shape
 
 
 @pytest.mark.parametrize("scenario", SCENARIOS)

@@ -121,6 +121,14 @@ class ScenarioEnv(AbstractEnv):
         self._sync_highway_config()
         super().configure(None)
 
+    def __getstate__(self) -> dict[str, Any]:
+        """Picklable after ``render()``: the viewer (pygame surfaces) is left out and rebuilt at
+        the next render, as highway-env's ``__deepcopy__`` does for copies."""
+        state = self.__dict__.copy()
+        state["viewer"] = None
+        state["_record_video_wrapper"] = None
+        return state
+
     def _sync_highway_config(self) -> None:
         self.config.update(highway_config(self.base_cfg))
         self._synced_config = copy.deepcopy(self.config)
