@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 import sys
 
 import gymnasium as gym
@@ -143,3 +144,19 @@ def test_scene_takes_bands_from_the_run_and_margins_from_the_agent_configs(tmp_p
     assert scene.bands["hard_accel_mps2"] == list(av_mpc_env.env_config.MetricsConfig().hard_accel_mps2)
     assert (scene.lanes, scene.lane_width_m) == (2, 4.0)  # RoadConfig defaults: no road section saved
     assert scene.leader_margins_m == {"mpc": 7.0, "idm": 0.0}
+
+
+def test_report_without_figures_keeps_linking_the_drawn_ones(run, tmp_path) -> None:
+    """--no-figures redraws no figure; report.md still links the time series and x-y figures
+    (and the videos), as the drawing report did; a deleted figure is not linked."""
+    copy = tmp_path / "run"
+    shutil.copytree(run.path, copy)
+    drawn = {p.name: p.stat().st_mtime_ns for p in (copy / "figures").iterdir()}
+    assert set(drawn) == {"fig-lane_seed0.png", "fig-lane_seed0_xy.png", "fig-crash_seed0.png"}
+    assert main(["report", str(copy), "--no-figures"]) == 0
+    assert (copy / "report.md").read_text(encoding="utf-8") == (run.path / "report.md").read_text(encoding="utf-8")
+    assert {p.name: p.stat().st_mtime_ns for p in (copy / "figures").iterdir()} == drawn  # none redrawn
+    (copy / "figures" / "fig-lane_seed0_xy.png").unlink()
+    assert main(["report", str(copy), "--no-figures"]) == 0
+    report = (copy / "report.md").read_text(encoding="utf-8")
+    assert "fig-lane_seed0_xy.png" not in report and "](figures/fig-crash_seed0.png)" in report

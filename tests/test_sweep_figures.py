@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import shutil
 from pathlib import Path
 
 import pytest
@@ -42,6 +43,22 @@ def test_heatmap_and_degradation_figures_are_written(sweep_run: Path) -> None:
     degradation = sorted(p.name for p in figures.glob("degradation_*.png"))
     assert degradation == sorted(["degradation_leader-braking_env.ego.actuator.dead_time_s_0.png",
                                   "degradation_leader-braking_env.ego.actuator.dead_time_s_0.2.png"])
+
+
+def test_report_without_figures_keeps_linking_the_drawn_ones(sweep_run: Path, tmp_path: Path) -> None:
+    """--no-figures redraws nothing and report.md keeps the links of the heatmaps and
+    degradation curves still in figures/; a deleted one is not linked."""
+    copy = tmp_path / "run"
+    shutil.copytree(sweep_run, copy)
+    drawn = {p.name: p.stat().st_mtime_ns for p in (copy / "figures").iterdir()}
+    assert "sweep_leader-braking_idm.png" in drawn and len(drawn) == 3
+    assert main(["report", str(copy), "--no-figures"]) == 0
+    assert (copy / "report.md").read_text(encoding="utf-8") == (sweep_run / "report.md").read_text(encoding="utf-8")
+    assert {p.name: p.stat().st_mtime_ns for p in (copy / "figures").iterdir()} == drawn  # none redrawn
+    (copy / "figures" / "sweep_leader-braking_idm.png").unlink()
+    assert main(["report", str(copy), "--no-figures"]) == 0
+    report = (copy / "report.md").read_text(encoding="utf-8")
+    assert "figures/sweep_leader-braking_idm.png" not in report and report.count("](figures/degradation_") == 2
 
 
 def test_modelled_tau_from_the_agent_config_or_the_scenario(tmp_path: Path) -> None:

@@ -112,7 +112,9 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--out", type=Path, metavar="DIR", help="results directory (default results/<experiment>-<time>)")
     ev.add_argument("--resume", action="store_true", help="complete an interrupted run in --out DIR")
     ev.add_argument("--all-traces", action="store_true", help="keep per-step traces of every episode, not only plotted seeds")
-    ev.add_argument("--no-figures", action="store_true", help="skip the figures")
+    ev.add_argument("--no-figures", action="store_true",
+                    help="do not draw the figures (report.md links those already in DIR/figures/, e.g. of a "
+                         "resumed run, as they were drawn: av-mpc report DIR redraws them)")
     ev.add_argument("--video", action="store_true",
                     help="write an MP4 (GIF without imageio-ffmpeg) of each plotted seed per agent to DIR/videos/ "
                          '(needs pip install "av-mpc[video]")')
@@ -140,7 +142,10 @@ def build_parser() -> argparse.ArgumentParser:
     rp = sub.add_parser("report", help="rebuild tables and figures of a results directory",
                         description="Rebuild summary.json, report.md and figures/ from DIR/episodes.csv and DIR/traces/.")
     rp.add_argument("dir", type=Path, help="a results directory of av-mpc evaluate (it needs episodes.csv)")
-    rp.add_argument("--no-figures", action="store_true", help="rebuild summary.json and report.md only")
+    rp.add_argument("--no-figures", action="store_true",
+                    help="rebuild summary.json and report.md only: no figure is (re)drawn, and report.md links "
+                         "the figures already in DIR/figures/ as they were drawn (run without it to redraw "
+                         "them after the episodes changed)")
     return parser
 
 

@@ -23,7 +23,9 @@ the same lateral scenarios, dots every second.
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -86,11 +88,16 @@ def jerk_limit(traces: dict[str, Trace], band: tuple[float, float]) -> float:
     return float(max(np.percentile(values, JERK_PERCENTILE) * 1.1, floor)) if values.size else floor
 
 
-def make_figures(res: ResultsDir, experiment: dict[str, Any], summary: dict[str, Any]) -> list[Path]:
-    """Write every figure; returns their paths (for report.md)."""
-    import matplotlib  # noqa: PLC0415 - matplotlib loads only when figures are drawn, Agg first
+def make_figures(res: ResultsDir, experiment: dict[str, Any], summary: dict[str, Any], draw: bool = True) -> list[Path]:
+    """Write every figure; returns their paths (for report.md).
 
-    matplotlib.use("Agg")
+    :param draw: False (``--no-figures``) draws nothing and returns the figures a drawing
+        report would write that ``figures/`` already has, so report.md keeps linking them.
+    """
+    if draw:
+        import matplotlib  # noqa: PLC0415 - matplotlib loads only when figures are drawn, Agg first
+
+        matplotlib.use("Agg")
     seeds = experiment.get("trace_seeds") or [experiment["seed"]]
     rows = res.read_rows()
     crashed = {(r["scenario"], r["agent"], int(r["seed"])) for r in rows if r.get("collision", 0) > 0}
@@ -104,17 +111,27 @@ def make_figures(res: ResultsDir, experiment: dict[str, Any], summary: dict[str,
             if not traces:
                 continue
             lost = [a for a, t in read.items() if t is None and (scenario, a, seed) in ran]
-            if lost:  # a trace deleted (or damaged) after its episode ran: say who is missing
+            if lost and draw:  # a trace deleted (or damaged) after its episode ran: say who is missing
                 print(f"warning: figures/{scenario}_seed{seed}.png leaves out {', '.join(lost)}: their episode "
                       f"ran but its trace under {res.path / 'traces'} is missing or damaged", file=sys.stderr)
             collided = {a for a in traces if (scenario, a, seed) in crashed}
             lateral = changes_lane(traces, scene)
             out = res.path / "figures" / f"{scenario}_seed{seed}.png"
-            files.append(save_figure(time_figure(traces, scene, collided, lateral, f"{scenario}, seed {seed}"), out))
+            title = f"{scenario}, seed {seed}"
+            files += drawn_or_kept(out, partial(time_figure, traces, scene, collided, lateral, title), draw)
             if lateral:
                 out_xy = out.with_name(f"{scenario}_seed{seed}_xy.png")
-                files.append(save_figure(xy_figure(traces, scene, collided, f"{scenario}, seed {seed}: top-down path"), out_xy))
+                files += drawn_or_kept(out_xy, partial(xy_figure, traces, scene, collided, f"{title}: top-down path"), draw)
     return files
+
+
+def drawn_or_kept(out: Path, make: Callable[[], Any], draw: bool, dpi: int = 110) -> list[Path]:
+    """``[out]`` after saving the figure ``make()`` there; without ``draw``, ``[out]`` if a
+    figure was drawn there before, else ``[]``: ``--no-figures`` means "do not (re)draw", not
+    "forget the figures" (one place decides which figures a report links, drawn or not)."""
+    if draw:
+        return [save_figure(make(), out, dpi)]
+    return [out] if out.is_file() else []
 
 
 def save_figure(fig: Any, out: Path, dpi: int = 110) -> Path:

@@ -317,7 +317,12 @@ def progress_line(path: str | Path) -> str:
 
 
 def write_report(path: str | Path, figures: bool = True) -> dict[str, Any]:
-    """(Re)build summary.json, report.md and the figures of a results directory."""
+    """(Re)build summary.json, report.md and the figures of a results directory.
+
+    :param figures: draw the figures; False (``--no-figures``) draws none, and report.md links
+        the ones ``figures/`` already has (as they were drawn) among those a drawing report
+        would link: a quick rebuild of the tables does not lose the figures.
+    """
     res = ResultsDir(path)
     experiment = res.experiment()
     rows = res.read_rows()
@@ -337,7 +342,7 @@ def write_report(path: str | Path, figures: bool = True) -> dict[str, Any]:
                     "reference": reference, "paired": paired, "training_seeds": across}, indent=2),
         encoding="utf-8",
     )
-    figure_files = make_figures(res, experiment, summary) if figures else []
+    figure_files = make_figures(res, experiment, summary, draw=figures)
     md = [f"# {experiment.get('name', 'experiment')}", "", experiment.get("description", "").strip(), "",
           f"**{progress_line(res.path)}.**", "",
           f"{len(rows)} episodes, {len(errors)} errors (failed episodes without a row; errors.jsonl). Randomized variants: {experiment.get('randomized')}. "

@@ -25,12 +25,13 @@ from __future__ import annotations
 import csv
 import itertools
 import math
+from functools import partial
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from agents.evaluation.figures import save_figure
+from agents.evaluation.figures import drawn_or_kept
 from agents.evaluation.results import ResultsDir, safe_name
 from agents.evaluation.sweep import COLUMN_PREFIX
 from av_mpc_env.env_config import EgoConfig
@@ -93,7 +94,8 @@ def _modelled_tau(res: ResultsDir, scenario: str, agent: str, cell: dict[str, An
 
 
 def write_sweep_outputs(res: ResultsDir, rows: list[dict[str, Any]], figures: bool = True) -> tuple[list[str], list[Path]]:
-    """``sweep_summary.csv``, the markdown lines of the cell table, and the figure files."""
+    """``sweep_summary.csv``, the markdown lines of the cell table, and the figure files
+    (``figures=False``: none drawn, those ``figures/`` already has are returned)."""
     cells = summarize_cells(rows)
     if not cells or not any(k.startswith(COLUMN_PREFIX) for k in cells[0]):
         return [], []
@@ -114,18 +116,16 @@ def write_sweep_outputs(res: ResultsDir, rows: list[dict[str, Any]], figures: bo
                   f"{c['hard_violation_rate']:.3f} | {c['accel_dev_rms']:.4f} | {c['rms_jerk']:.3f} | "
                   f"{c['min_front_gap_p5']:.2f} |")
     md.append("")
-    files = _figures(res, cells) if figures else []
-    return md, files
+    return md, _figures(res, cells, figures)
 
 
-def _figures(res: ResultsDir, cells: list[dict[str, Any]]) -> list[Path]:
-    import matplotlib  # noqa: PLC0415
+def _figures(res: ResultsDir, cells: list[dict[str, Any]], draw: bool) -> list[Path]:
+    """The heatmaps and degradation curves, drawn or (``draw=False``) those already there."""
+    if draw:
+        import matplotlib  # noqa: PLC0415
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt  # noqa: PLC0415
-
+        matplotlib.use("Agg")
     out_dir = res.path / "figures"
-    out_dir.mkdir(parents=True, exist_ok=True)
     files: list[Path] = []
     for scenario in dict.fromkeys(c["scenario"] for c in cells):
         mine = [c for c in cells if c["scenario"] == scenario]
@@ -133,9 +133,9 @@ def _figures(res: ResultsDir, cells: list[dict[str, Any]]) -> list[Path]:
         if not cols:
             continue
         for agent in dict.fromkeys(c["agent"] for c in mine):
-            files += _heatmaps(plt, out_dir, scenario, agent, [c for c in mine if c["agent"] == agent], cols)
+            files += _heatmaps(out_dir, scenario, agent, [c for c in mine if c["agent"] == agent], cols, draw)
         if TRUE_TAU in cols:
-            files += _degradation(plt, res, out_dir, scenario, mine, cols)
+            files += _degradation(res, out_dir, scenario, mine, cols, draw)
     return files
 
 
@@ -157,56 +157,72 @@ def _groups(cells: list[dict[str, Any]], rest: list[str]):
             yield suffix, title, sel
 
 
-def _heatmaps(plt, out_dir: Path, scenario: str, agent: str, cells: list[dict[str, Any]], cols: list[str]) -> list[Path]:
+def _heatmaps(out_dir: Path, scenario: str, agent: str, cells: list[dict[str, Any]], cols: list[str],
+              draw: bool) -> list[Path]:
     ycol = cols[0]
     xcol = cols[1] if len(cols) > 1 else None
     files = []
     for suffix, title, sel in _groups(cells, cols[2:]):
-        ys = _values(sel, ycol)
-        xs = _values(sel, xcol) if xcol else [None]
-        fig, axes = plt.subplots(1, 4, figsize=(15, 0.5 * len(ys) + 2.2), squeeze=False)
-        for ax, (metric, label) in zip(axes[0], FIGURE_METRICS):
-            grid = np.full((len(ys), len(xs)), np.nan)
-            for c in sel:
-                grid[ys.index(c[ycol]), xs.index(c[xcol]) if xcol else 0] = c[metric]
-            cmap = "viridis" if metric == "min_front_gap_p5" else "magma_r"
-            im = ax.imshow(grid, origin="lower", aspect="auto", cmap=cmap,
-                           vmin=0.0 if metric == "collision_rate" else None, vmax=1.0 if metric == "collision_rate" else None)
-            for (i, j), v in np.ndenumerate(grid):
-                if math.isfinite(v):
-                    ax.text(j, i, f"{v:.2f}", ha="center", va="center", fontsize=7, color="grey")
-            ax.set_xticks(range(len(xs)), [f"{x:g}" if isinstance(x, float) else str(x) for x in xs] if xcol else [""])
-            ax.set_yticks(range(len(ys)), [f"{y:g}" if isinstance(y, float) else str(y) for y in ys])
-            ax.set_xlabel(xcol[len(COLUMN_PREFIX):] if xcol else "")
-            ax.set_ylabel(ycol[len(COLUMN_PREFIX):])
-            ax.set_title(label, fontsize=9)
-            fig.colorbar(im, ax=ax, shrink=0.8)
-        fig.suptitle(f"{scenario} - {agent}" + (f" ({title})" if title else ""), fontsize=10)
-        fig.tight_layout()
-        files.append(save_figure(fig, out_dir / f"sweep_{safe_name(scenario)}_{safe_name(agent)}{suffix}.png", dpi=100))
+        out = out_dir / f"sweep_{safe_name(scenario)}_{safe_name(agent)}{suffix}.png"
+        files += drawn_or_kept(out, partial(_heatmap_figure, scenario, agent, sel, ycol, xcol, title), draw, dpi=100)
     return files
 
 
-def _degradation(plt, res: ResultsDir, out_dir: Path, scenario: str, cells: list[dict[str, Any]],
-                 cols: list[str]) -> list[Path]:
+def _heatmap_figure(scenario: str, agent: str, sel: list[dict[str, Any]], ycol: str, xcol: str | None,
+                    title: str) -> Any:
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+
+    ys = _values(sel, ycol)
+    xs = _values(sel, xcol) if xcol else [None]
+    fig, axes = plt.subplots(1, 4, figsize=(15, 0.5 * len(ys) + 2.2), squeeze=False)
+    for ax, (metric, label) in zip(axes[0], FIGURE_METRICS):
+        grid = np.full((len(ys), len(xs)), np.nan)
+        for c in sel:
+            grid[ys.index(c[ycol]), xs.index(c[xcol]) if xcol else 0] = c[metric]
+        cmap = "viridis" if metric == "min_front_gap_p5" else "magma_r"
+        im = ax.imshow(grid, origin="lower", aspect="auto", cmap=cmap,
+                       vmin=0.0 if metric == "collision_rate" else None, vmax=1.0 if metric == "collision_rate" else None)
+        for (i, j), v in np.ndenumerate(grid):
+            if math.isfinite(v):
+                ax.text(j, i, f"{v:.2f}", ha="center", va="center", fontsize=7, color="grey")
+        ax.set_xticks(range(len(xs)), [f"{x:g}" if isinstance(x, float) else str(x) for x in xs] if xcol else [""])
+        ax.set_yticks(range(len(ys)), [f"{y:g}" if isinstance(y, float) else str(y) for y in ys])
+        ax.set_xlabel(xcol[len(COLUMN_PREFIX):] if xcol else "")
+        ax.set_ylabel(ycol[len(COLUMN_PREFIX):])
+        ax.set_title(label, fontsize=9)
+        fig.colorbar(im, ax=ax, shrink=0.8)
+    fig.suptitle(f"{scenario} - {agent}" + (f" ({title})" if title else ""), fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def _degradation(res: ResultsDir, out_dir: Path, scenario: str, cells: list[dict[str, Any]],
+                 cols: list[str], draw: bool) -> list[Path]:
     rest = [c for c in cols if c != TRUE_TAU and not (c.startswith(COLUMN_PREFIX + "agent") and c.endswith("tau_s"))]
     files = []
     for suffix, title, sel in _groups(cells, rest):
-        fig, axes = plt.subplots(1, 4, figsize=(15, 3.4))
-        for agent in dict.fromkeys(c["agent"] for c in sel):
-            pts = sorted((c[TRUE_TAU] / _modelled_tau(res, scenario, agent, c), c) for c in sel
-                         if c["agent"] == agent and c[TRUE_TAU] is not None)
-            pts_x = [p for p, _ in pts]
-            for ax, (metric, label) in zip(axes, FIGURE_METRICS):
-                ax.plot(pts_x, [c[metric] for _, c in pts], marker="o", ms=3, label=agent)
-                ax.set_title(label, fontsize=9)
-        for ax in axes:
-            ax.set_xlabel("true tau / modelled tau")
-            ax.axvline(1.0, color="grey", lw=0.8, ls=":")
-            ax.grid(alpha=0.3)
-        axes[0].set_ylim(-0.03, 1.03)
-        axes[0].legend(fontsize=7)
-        fig.suptitle(f"{scenario}: degradation with the lag mismatch" + (f" ({title})" if title else ""), fontsize=10)
-        fig.tight_layout()
-        files.append(save_figure(fig, out_dir / f"degradation_{safe_name(scenario)}{suffix}.png", dpi=100))
+        out = out_dir / f"degradation_{safe_name(scenario)}{suffix}.png"
+        files += drawn_or_kept(out, partial(_degradation_figure, res, scenario, sel, title), draw, dpi=100)
     return files
+
+
+def _degradation_figure(res: ResultsDir, scenario: str, sel: list[dict[str, Any]], title: str) -> Any:
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+
+    fig, axes = plt.subplots(1, 4, figsize=(15, 3.4))
+    for agent in dict.fromkeys(c["agent"] for c in sel):
+        pts = sorted((c[TRUE_TAU] / _modelled_tau(res, scenario, agent, c), c) for c in sel
+                     if c["agent"] == agent and c[TRUE_TAU] is not None)
+        pts_x = [p for p, _ in pts]
+        for ax, (metric, label) in zip(axes, FIGURE_METRICS):
+            ax.plot(pts_x, [c[metric] for _, c in pts], marker="o", ms=3, label=agent)
+            ax.set_title(label, fontsize=9)
+    for ax in axes:
+        ax.set_xlabel("true tau / modelled tau")
+        ax.axvline(1.0, color="grey", lw=0.8, ls=":")
+        ax.grid(alpha=0.3)
+    axes[0].set_ylim(-0.03, 1.03)
+    axes[0].legend(fontsize=7)
+    fig.suptitle(f"{scenario}: degradation with the lag mismatch" + (f" ({title})" if title else ""), fontsize=10)
+    fig.tight_layout()
+    return fig
