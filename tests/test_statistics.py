@@ -12,7 +12,14 @@ import yaml
 
 from agents.evaluation.cli import main
 from agents.evaluation.experiment import load_experiment, with_overrides
-from agents.evaluation.report import describe, paired_differences, t_half_width
+from agents.evaluation.report import (
+    SUMMARY_METRICS,
+    comparison_table,
+    describe,
+    paired_differences,
+    summarize,
+    t_half_width,
+)
 from agents.evaluation.runner import tasks_of
 from av_mpc_env.config import ConfigError
 
@@ -35,6 +42,16 @@ def test_paired_differences_use_only_common_seeds():
     assert r["n"] == 3 and r["mean"] == pytest.approx((1.1 + 0.9 + 1.1) / 3)
     assert r["ci95_low"] < r["mean"] < r["ci95_high"]
     assert r["ci95"] == pytest.approx(t_half_width(np.array([1.1, 0.9, 1.1])))
+
+
+def test_a_table_cell_at_n_1_gives_its_value_once():
+    """One episode has no interval and its p5 is its value: ``5.45 (n = 1)``, not ``5.45 (n = 1) (5.45)``."""
+    rows = [{"scenario": "s", "agent": "one", "seed": 0, **dict.fromkeys(SUMMARY_METRICS, 0.0), "min_front_gap_m": 5.45}]
+    rows += [{"scenario": "s", "agent": "two", "seed": k, **dict.fromkeys(SUMMARY_METRICS, 0.0), "min_front_gap_m": g}
+             for k, g in enumerate((4.0, 6.0))]
+    one, two = comparison_table(summarize(rows)).splitlines()[2:]
+    assert "| 5.45 (n = 1) | 0.0000 (n = 1) |" in one and "(n = 1) (" not in one
+    assert f"| 5.00 ± {t_half_width(np.array([4.0, 6.0])):.2f} (4.10) |" in two
 
 
 def test_deterministic_scenario_runs_once_randomized_runs_every_seed():

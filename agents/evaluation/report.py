@@ -257,7 +257,7 @@ def comparison_table(summary: dict[str, dict[str, dict[str, Any]]]) -> str:
             g, d, j, v = s["min_front_gap_m"], s["accel_dev_rms"], s["rms_jerk"], s["mean_speed_mps"]
             lines.append(
                 f"| {scenario} | {agent} | {c['n']} | {c['rate']:.3f} [{c['ci95_low']:.3f}, {c['ci95_high']:.3f}] | "
-                f"{s['off_road']['mean'] * s['off_road']['n']:.0f} | {_pm(g, 2)} ({g['p5']:.2f}) | {_pm(d, 4)} | "
+                f"{s['off_road']['mean'] * s['off_road']['n']:.0f} | {_pm_p5(g, 2)} | {_pm(d, 4)} | "
                 f"{_pm(j, 3)} | {v['mean']:.2f} | "
                 f"{s['step_time_ms_mean']['mean']:.2f} ({s['step_time_ms_p95']['p95']:.2f}) | "
                 f"{_total(s, 'fallbacks')} | {_total(s, 'emergency_brakes')} |"
@@ -270,6 +270,14 @@ def _pm(stat: dict[str, Any], digits: int) -> str:
     if stat["n"] < 2:
         return f"{stat['mean']:.{digits}f} (n = 1)"
     return f"{stat['mean']:.{digits}f} ± {stat['ci95']:.{digits}f}"
+
+
+def _pm_p5(stat: dict[str, Any], digits: int) -> str:
+    """:func:`_pm` and the 5th percentile, ``mean ± ci95 (p5)``; at n = 1 ``mean (n = 1)``:
+    one episode's p5 is its value, and repeating it reads like a second statistic."""
+    if stat["n"] < 2:
+        return _pm(stat, digits)
+    return f"{_pm(stat, digits)} ({stat['p5']:.{digits}f})"
 
 
 def _total(stats: dict[str, Any], metric: str) -> str:
