@@ -224,6 +224,19 @@ def test_report_tolerates_a_damaged_trace(complete: Path, tmp_path: Path, capsys
     assert f"skipping the damaged trace {trace}" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("inside", [False, True], ids=["a file", "inside a file"])
+def test_out_that_is_a_file_says_it_must_be_a_directory(tmp_path: Path, capsys, inside: bool) -> None:
+    """Not a bare "File exists": one line saying --out must be a directory, the file untouched."""
+    existing = tmp_path / "notes.txt"
+    existing.write_text("mine\n", encoding="utf-8")
+    target = existing / "run" if inside else existing
+    assert main(["evaluate", *RUN, "--episodes", "1", "--no-figures", "--out", str(target)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "File exists" not in err and "Not a directory" not in err, err
+    assert err.startswith(f"av-mpc evaluate: error: --out {target} is ") and "must be a directory" in err, err
+    assert existing.read_text(encoding="utf-8") == "mine\n"
+
+
 def test_non_writable_out_is_a_one_line_error(tmp_path: Path, capsys) -> None:
     """Case 7: no traceback, one line naming the directory."""
     if os.geteuid() == 0:

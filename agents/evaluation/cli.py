@@ -284,7 +284,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from tqdm import tqdm  # noqa: PLC0415
 
     from agents.evaluation.report import comparison_table, write_report  # noqa: PLC0415
-    from agents.evaluation.results import ResultsDir  # noqa: PLC0415
+    from agents.evaluation.results import ResultsDir, check_results_path  # noqa: PLC0415
     from agents.evaluation.runner import run_tasks, tasks_of  # noqa: PLC0415
     from agents.evaluation.sweep import columns as sweep_columns  # noqa: PLC0415
     from agents.evaluation.sweep import episode_count, validate_tasks  # noqa: PLC0415
@@ -299,6 +299,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         raise ConfigError(f"experiment {exp.name!r} has no agents; add --agent A")
     executor, workers, ray_options = _executor_of(args)
     out = args.out or Path("results") / f"{exp.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    check_results_path(out)
     run, run_scenarios = select_agents(exp, args.only_agent), select_scenarios(exp, args.only_scenario)
     all_tasks = tasks_of(exp, all_traces=args.all_traces)  # the folder's rows: the whole experiment
     tasks = [t for t in all_tasks if t.agent.name in run and t.scenario in run_scenarios]
