@@ -160,6 +160,32 @@ def test_resume_refuses_a_changed_scenario_config(tmp_path: Path) -> None:
     assert "duration_s: saved 12.0, now 30.0" in err and "scenario-resume-braking" in err
 
 
+def test_report_of_a_run_whose_scenario_file_moved_counts_from_the_saved_config(tmp_path: Path, capsys) -> None:
+    """A copied folder whose custom scenario YAML is not where the run read it: the saved
+    config/scenario-<s>.yaml stands in, so the report still says INCOMPLETE; without that
+    either, it says that completeness was not checked and why."""
+    text = (ROOT / "configs/scenarios/leader-braking.yaml").read_text(encoding="utf-8")
+    yaml_file = tmp_path / "moved.yaml"
+    yaml_file.write_text(text.replace("scenario: leader-braking", "scenario: moved-braking")
+                         .replace("duration_s: 20.0", "duration_s: 4.0"), encoding="utf-8")
+    out = tmp_path / "run"
+    assert main(["evaluate", "--scenario", str(yaml_file), "--agent", "idm", "--agent", "pd", "--only-agent", "idm",
+                 "--episodes", "2", "--randomized", "--quiet", "--no-figures", "--out", str(out)]) == 0
+    yaml_file.unlink()
+    # a new process, as on another machine (this one has the scenario registered from the file)
+    proc = subprocess.run([sys.executable, "-m", "agents.evaluation.cli", "report", str(out), "--no-figures"], cwd=ROOT,
+                          capture_output=True, text=True, timeout=300, check=False)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.startswith("INCOMPLETE: 2 of 4 episodes done"), proc.stdout
+    assert "**INCOMPLETE: 2 of 4 episodes done" in (out / "report.md").read_text(encoding="utf-8")
+    (out / "config" / "scenario-moved-braking.yaml").unlink()
+    capsys.readouterr()
+    assert main(["report", str(out), "--no-figures"]) == 0
+    line = capsys.readouterr().out.splitlines()[0]
+    assert line.startswith("2 episodes done; completeness not checked: the run's experiment cannot be rebuilt"), line
+    assert f"config file not found: {yaml_file}" in line
+
+
 def test_resume_refuses_a_changed_agent_config(complete: Path, tmp_path: Path, capsys) -> None:
     """Case 4, the agent side: the saved agent config is not the current one."""
     out = _damaged_copy(complete, tmp_path, 2, lambda t: t)

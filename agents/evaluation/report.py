@@ -30,7 +30,7 @@ import numpy as np
 
 from agents.evaluation.figures import make_figures
 from agents.evaluation.results import ResultsDir
-from agents.evaluation.runner import EXTRA_COLUMNS
+from agents.evaluation.runner import EXTRA_COLUMNS, EpisodeTask, tasks_of
 from agents.evaluation.sweep import row_cell_id
 from agents.evaluation.sweep_figures import write_sweep_outputs
 from agents.evaluation.video import video_links
@@ -297,27 +297,45 @@ def metrics_table(summary: dict[str, dict[str, dict[str, Any]]]) -> str:
     return "\n".join(lines)
 
 
-def expected_episodes(experiment: dict[str, Any]) -> int | None:
-    """How many episodes the run in ``experiment.yaml`` has in all (None if it cannot be rebuilt)."""
-    from agents.evaluation.experiment import Experiment, _normalize_agents  # noqa: PLC0415
-    from agents.evaluation.runner import tasks_of  # noqa: PLC0415
-    from av_mpc_env.config import ConfigError, from_dict  # noqa: PLC0415
+def experiment_tasks(res: ResultsDir) -> list[EpisodeTask]:
+    """Every episode of the run saved in ``res``, rebuilt from its experiment.yaml.
 
-    try:
-        return len(tasks_of(from_dict(Experiment, _normalize_agents(dict(experiment)), where="experiment.yaml")))
-    except (ConfigError, ValueError, TypeError, KeyError, OSError):
-        return None
+    A scenario YAML file of the run (``scenario_files``, absolute paths) that is no longer
+    there - the folder was copied to another machine, or the file moved - is stood in for by
+    the run's saved resolved config ``config/scenario-<s>.yaml``: the scenario with the
+    experiment's overrides applied, which applying them again leaves as it is, so the same
+    episodes follow. Raises (ConfigError, ...) saying why when the run cannot be rebuilt.
+    """
+    from agents.evaluation.experiment import Experiment, _normalize_agents  # noqa: PLC0415
+    from av_mpc_env.config import from_dict  # noqa: PLC0415
+
+    data = _normalize_agents(dict(res.experiment()))
+    files = data.get("scenario_files")
+    if isinstance(files, dict):
+        data["scenario_files"] = {name: _scenario_file(res, name, path) for name, path in files.items()}
+    return tasks_of(from_dict(Experiment, data, where="experiment.yaml"))
+
+
+def _scenario_file(res: ResultsDir, name: str, path: Any) -> Any:
+    """``path`` if it is a file, else the run's saved config of scenario ``name`` if there is one."""
+    saved = res.config_path(f"scenario-{name}")
+    if isinstance(path, str) and not Path(path).is_file() and saved.is_file():
+        return str(saved)
+    return path
 
 
 def progress_line(path: str | Path) -> str:
-    """``"n of m episodes done"``, saying so plainly when the run is incomplete."""
+    """``"n of m episodes done"``, saying so plainly when the run is incomplete or when it
+    could not be checked (the experiment cannot be rebuilt: the reason, and what to restore)."""
     res = ResultsDir(path)
     done = len(res.read_rows())
     errors = len(res.final_errors())  # failed episodes without a row
-    total = expected_episodes(res.experiment())
     failed = f", {errors} failed" if errors else ""
-    if total is None:
-        return f"{done} episodes done{failed}"
+    try:
+        total = len(experiment_tasks(res))
+    except (ValueError, TypeError, KeyError, OSError) as exc:  # ConfigError is a ValueError
+        return (f"{done} episodes done{failed}; completeness not checked: the run's experiment cannot be rebuilt "
+                f"({exc}); restore what that names and report again")
     if done < total:
         return (f"INCOMPLETE: {done} of {total} episodes done{failed}; complete the run with "
                 f"av-mpc evaluate <the same arguments, without --only-agent or --only-scenario> --out {res.path} --resume")
