@@ -207,6 +207,31 @@ def test_report_counts_errors_from_the_final_rows(complete: Path, tmp_path: Path
     assert json.loads((out / "summary.json").read_text())["errors"] == 1
 
 
+def test_report_counts_only_the_experiments_episodes(complete: Path, tmp_path: Path, capsys) -> None:
+    """Hand-added rows of a foreign seed and agent are not counted nor tabled, the line says how
+    many there are, and the resume it names drops them (it matches rows by the same key)."""
+    out = _damaged_copy(complete, tmp_path, 4, lambda t: t)
+    last = (out / "episodes.csv").read_text(encoding="utf-8").splitlines()[-1]
+    extra = [last.replace("leader-braking,idm,3,", "leader-braking,idm,99,", 1),
+             last.replace("leader-braking,idm,3,", "leader-braking,ghost,3,", 1)]
+    assert all(e != last for e in extra)
+    with open(out / "episodes.csv", "a", encoding="utf-8") as fh:
+        fh.write("\n".join(extra) + "\n")
+    capsys.readouterr()
+    assert main(["report", str(out), "--no-figures"]) == 0
+    line = capsys.readouterr().out.splitlines()[0]
+    assert line.startswith("4 of 4 episodes done; episodes.csv has 2 row(s) that are no episode of this experiment"), line
+    assert "first: leader-braking, ghost, seed 3" in line and f"--out {out} --resume drops them" in line
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["episodes"] == 4 and list(summary["groups"]["leader-braking"]) == ["idm"]
+    assert summary["groups"]["leader-braking"]["idm"]["collision_rate"]["n"] == 4
+    assert "4 episodes, 0 errors" in (out / "report.md").read_text(encoding="utf-8")
+    assert main(_args(out, "--resume")) == 0
+    assert _rows(out) == _rows(complete)
+    assert main(["report", str(out), "--no-figures"]) == 0
+    assert capsys.readouterr().out.splitlines()[0] == "4 of 4 episodes done"
+
+
 def test_killed_worker_then_resume_reports_no_errors(tmp_path: Path) -> None:
     """Case 6 as a user meets it: kill -9 one process-pool worker, resume, report 0 errors."""
     exp = tmp_path / "exp.yaml"

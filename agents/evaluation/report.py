@@ -325,21 +325,41 @@ def _scenario_file(res: ResultsDir, name: str, path: Any) -> Any:
 
 
 def progress_line(path: str | Path) -> str:
-    """``"n of m episodes done"``, saying so plainly when the run is incomplete or when it
-    could not be checked (the experiment cannot be rebuilt: the reason, and what to restore)."""
-    res = ResultsDir(path)
-    done = len(res.read_rows())
+    """``"n of m episodes done"``, saying so plainly when the run is incomplete, has rows of no
+    episode of it, or could not be checked (:func:`run_status`)."""
+    return run_status(ResultsDir(path))[0]
+
+
+def run_status(res: ResultsDir) -> tuple[str, set[tuple[str, str, int, str]] | None]:
+    """(the progress line, the keys of the experiment's episodes; None if it cannot be rebuilt).
+
+    Rows count by key (:attr:`EpisodeTask.key`), as ``--resume`` matches them: a row of
+    another seed, agent, scenario or cell (a hand edit) is no episode of the run, so it is not
+    counted, the report leaves it out, and the line says how many there are (a resume's final
+    rewrite of episodes.csv keeps the experiment's rows only: ResultsDir.finalize).
+    """
+    rows = res.done_keys()
     errors = len(res.final_errors())  # failed episodes without a row
     failed = f", {errors} failed" if errors else ""
     try:
-        total = len(experiment_tasks(res))
+        keys = {t.key for t in experiment_tasks(res)}
     except (ValueError, TypeError, KeyError, OSError) as exc:  # ConfigError is a ValueError
-        return (f"{done} episodes done{failed}; completeness not checked: the run's experiment cannot be rebuilt "
-                f"({exc}); restore what that names and report again")
+        return (f"{len(rows)} episodes done{failed}; completeness not checked: the run's experiment cannot be "
+                f"rebuilt ({exc}); restore what that names and report again"), None
+    done, total = len(rows & keys), len(keys)
     if done < total:
-        return (f"INCOMPLETE: {done} of {total} episodes done{failed}; complete the run with "
+        line = (f"INCOMPLETE: {done} of {total} episodes done{failed}; complete the run with "
                 f"av-mpc evaluate <the same arguments, without --only-agent or --only-scenario> --out {res.path} --resume")
-    return f"{done} of {total} episodes done{failed}"
+    else:
+        line = f"{done} of {total} episodes done{failed}"
+    foreign = sorted(rows - keys)
+    if foreign:
+        scenario, agent, seed, cell = foreign[0]
+        first = f"{scenario}, {agent}, seed {seed}" + (f", cell {cell}" if cell else "")
+        line += (f"; episodes.csv has {len(foreign)} row(s) that are no episode of this experiment (another seed, "
+                 f"agent, scenario or sweep cell; first: {first}): not counted and left out of the tables; "
+                 f"av-mpc evaluate <the same arguments> --out {res.path} --resume drops them from the file")
+    return line, keys
 
 
 def write_report(path: str | Path, figures: bool = True) -> dict[str, Any]:
@@ -351,12 +371,14 @@ def write_report(path: str | Path, figures: bool = True) -> dict[str, Any]:
     """
     res = ResultsDir(path)
     experiment = res.experiment()
-    rows = res.read_rows()
+    status, keys = run_status(res)
+    rows = res.read_rows(keys)  # the experiment's episodes (all rows if it cannot be rebuilt)
     for note in res.damage():  # the report skips them; `av-mpc evaluate --resume` repairs the file
         print(f"warning: {res.episodes_csv}: {note}", file=sys.stderr)
     if not rows:
         failed = res.final_errors()
-        raise ValueError(f"{res.episodes_csv} has no finished episode yet" + (
+        mine = " of its experiment" if keys is not None and res.done_keys() else ""
+        raise ValueError(f"{res.episodes_csv} has no finished episode{mine} yet" + (
             f": all {len(failed)} episodes that ran failed (see {res.path / 'errors.jsonl'})" if failed else ""))
     summary = summarize(rows)
     reference = reference_agent(experiment, rows)
@@ -370,7 +392,7 @@ def write_report(path: str | Path, figures: bool = True) -> dict[str, Any]:
     )
     figure_files = make_figures(res, experiment, summary, draw=figures)
     md = [f"# {experiment.get('name', 'experiment')}", "", experiment.get("description", "").strip(), "",
-          f"**{progress_line(res.path)}.**", "",
+          f"**{status}.**", "",
           f"{len(rows)} episodes, {len(errors)} errors (failed episodes without a row; errors.jsonl). Randomized variants: {experiment.get('randomized')}. "
           f"{seeds_text(experiment, rows, res)}", "",
           "Intervals: 95 % Student t for means (none at n = 1), Wilson for the collision rate.", "",

@@ -40,7 +40,7 @@ import re
 import sys
 import traceback
 import warnings
-from collections.abc import Iterable
+from collections.abc import Collection, Iterable
 from pathlib import Path
 from typing import Any
 
@@ -295,9 +295,10 @@ class ResultsDir:
         """What :meth:`repair` would drop or fix in episodes.csv (empty for a sound file)."""
         return self._parse()[1]
 
-    def read_rows(self) -> list[dict[str, Any]]:
-        """Rows with numbers parsed (keys as strings, seeds as ints, metrics as floats)."""
-        return [_parse_row(raw) for raw in self._read_raw()]
+    def read_rows(self, keys: Collection[tuple[str, str, int, str]] | None = None) -> list[dict[str, Any]]:
+        """Rows with numbers parsed (keys as strings, seeds as ints, metrics as floats); with
+        ``keys`` (:attr:`EpisodeTask.key`), only the rows of those episodes."""
+        return [_parse_row(raw) for raw in self._read_raw() if keys is None or _row_key(raw) in keys]
 
     def final_errors(self) -> list[dict[str, Any]]:
         """The errors.jsonl entries of episodes that have no row (a failure that a resume
