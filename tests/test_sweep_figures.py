@@ -45,13 +45,22 @@ def test_heatmap_and_degradation_figures_are_written(sweep_run: Path) -> None:
                                   "degradation_leader-braking_env.ego.actuator.dead_time_s_0.2.png"])
 
 
+def test_time_series_figure_per_sweep_cell(sweep_run: Path) -> None:
+    """A sweep run draws the plotted seed's time series in every cell (it drew none: the
+    figures looked for the traces outside the cells' folders)."""
+    names = sorted(p.name for p in (sweep_run / "figures").glob("leader-braking_*seed*.png"))
+    assert len(names) == 4 and all("tau_s" in n and n.endswith("_seed0.png") for n in names)
+    report = (sweep_run / "report.md").read_text(encoding="utf-8")
+    assert all(f"figures/{n}" in report for n in names)
+
+
 def test_report_without_figures_keeps_linking_the_drawn_ones(sweep_run: Path, tmp_path: Path) -> None:
     """--no-figures redraws nothing and report.md keeps the links of the heatmaps and
     degradation curves still in figures/; a deleted one is not linked."""
     copy = tmp_path / "run"
     shutil.copytree(sweep_run, copy)
     drawn = {p.name: p.stat().st_mtime_ns for p in (copy / "figures").iterdir()}
-    assert "sweep_leader-braking_idm.png" in drawn and len(drawn) == 3
+    assert "sweep_leader-braking_idm.png" in drawn and len(drawn) == 3 + 4  # + a time series per cell
     assert main(["report", str(copy), "--no-figures"]) == 0
     assert (copy / "report.md").read_text(encoding="utf-8") == (sweep_run / "report.md").read_text(encoding="utf-8")
     assert {p.name: p.stat().st_mtime_ns for p in (copy / "figures").iterdir()} == drawn  # none redrawn

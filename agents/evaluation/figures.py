@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.evaluation.results import ResultsDir
+from agents.evaluation.results import ResultsDir, safe_name
 from av_mpc_env.config import to_dict
 from av_mpc_env.env_config import MetricsConfig, RoadConfig
 from av_mpc_env.vehicles import LaggedVehicle
@@ -89,7 +89,8 @@ def jerk_limit(traces: dict[str, Trace], band: tuple[float, float]) -> float:
 
 
 def make_figures(res: ResultsDir, experiment: dict[str, Any], summary: dict[str, Any], draw: bool = True) -> list[Path]:
-    """Write every figure; returns their paths (for report.md).
+    """Write every figure; returns their paths (for report.md): per scenario, sweep cell (one
+    figure set per cell of a sweep, named after it) and plotted seed.
 
     :param draw: False (``--no-figures``) draws nothing and returns the figures a drawing
         report would write that ``figures/`` already has, so report.md keeps linking them.
@@ -99,29 +100,40 @@ def make_figures(res: ResultsDir, experiment: dict[str, Any], summary: dict[str,
 
         matplotlib.use("Agg")
     seeds = experiment.get("trace_seeds") or [experiment["seed"]]
-    rows = res.read_rows()
-    crashed = {(r["scenario"], r["agent"], int(r["seed"])) for r in rows if r.get("collision", 0) > 0}
-    ran = {(r["scenario"], r["agent"], int(r["seed"])) for r in rows}
+    rows = res.rows_by_key()
+    crashed = {key for key, row in rows.items() if row.get("collision", 0) > 0}
     files = []
     for scenario, by_agent in summary.items():
         scene = Scene.of(res, scenario, tuple(by_agent))
-        for seed in seeds:
-            read = {a: res.read_trace(scenario, a, seed) for a in by_agent}
-            traces = {a: t for a, t in read.items() if t is not None and len(t["t_s"])}
-            if not traces:
-                continue
-            lost = [a for a, t in read.items() if t is None and (scenario, a, seed) in ran]
-            if lost and draw:  # a trace deleted (or damaged) after its episode ran: say who is missing
-                print(f"warning: figures/{scenario}_seed{seed}.png leaves out {', '.join(lost)}: their episode "
-                      f"ran but its trace under {res.path / 'traces'} is missing or damaged", file=sys.stderr)
-            collided = {a for a in traces if (scenario, a, seed) in crashed}
-            lateral = changes_lane(traces, scene)
-            out = res.path / "figures" / f"{scenario}_seed{seed}.png"
-            title = f"{scenario}, seed {seed}"
-            files += drawn_or_kept(out, partial(time_figure, traces, scene, collided, lateral, title), draw)
-            if lateral:
-                out_xy = out.with_name(f"{scenario}_seed{seed}_xy.png")
-                files += drawn_or_kept(out_xy, partial(xy_figure, traces, scene, collided, f"{title}: top-down path"), draw)
+        for cell in dict.fromkeys(key[3] for key in rows if key[0] == scenario):
+            for seed in seeds:
+                files += _episode_figures(res, scene, (scenario, cell, seed), tuple(by_agent), rows, crashed, draw)
+    return files
+
+
+def _episode_figures(res: ResultsDir, scene: Scene, episode: tuple[str, str, int], agents: tuple[str, ...],
+                     rows: dict[tuple[str, str, int, str], Any], crashed: set[tuple[str, str, int, str]],
+                     draw: bool) -> list[Path]:
+    """The time-series figure (and the top-down path of a lateral scenario) of one scenario,
+    sweep cell (``""``: none) and seed, every agent that kept its trace in one figure."""
+    scenario, cell, seed = episode
+    read = {a: res.read_trace(scenario, a, seed, cell) for a in agents}
+    traces = {a: t for a, t in read.items() if t is not None and len(t["t_s"])}
+    if not traces:
+        return []
+    name = f"{scenario}_{safe_name(cell)}_seed{seed}" if cell else f"{scenario}_seed{seed}"
+    lost = [a for a, t in read.items() if t is None and (scenario, a, seed, cell) in rows]
+    if lost and draw:  # a trace deleted (or damaged) after its episode ran: say who is missing
+        print(f"warning: figures/{name}.png leaves out {', '.join(lost)}: their episode "
+              f"ran but its trace under {res.path / 'traces'} is missing or damaged", file=sys.stderr)
+    collided = {a for a in traces if (scenario, a, seed, cell) in crashed}
+    lateral = changes_lane(traces, scene)
+    out = res.path / "figures" / f"{name}.png"
+    title = f"{scenario}, {cell.replace(';', ', ')}, seed {seed}" if cell else f"{scenario}, seed {seed}"
+    files = drawn_or_kept(out, partial(time_figure, traces, scene, collided, lateral, title), draw)
+    if lateral:
+        out_xy = out.with_name(f"{name}_xy.png")
+        files += drawn_or_kept(out_xy, partial(xy_figure, traces, scene, collided, f"{title}: top-down path"), draw)
     return files
 
 

@@ -300,6 +300,10 @@ class ResultsDir:
         ``keys`` (:attr:`EpisodeTask.key`), only the rows of those episodes."""
         return [_parse_row(raw) for raw in self._read_raw() if keys is None or _row_key(raw) in keys]
 
+    def rows_by_key(self) -> dict[tuple[str, str, int, str], dict[str, Any]]:
+        """The rows with numbers parsed (:meth:`read_rows`) by :attr:`EpisodeTask.key`."""
+        return {_row_key(raw): _parse_row(raw) for raw in self._read_raw()}
+
     def final_errors(self) -> list[dict[str, Any]]:
         """The errors.jsonl entries of episodes that have no row (a failure that a resume
         completed is not an error any more); one per episode, the last recorded."""
