@@ -92,6 +92,24 @@ def test_train_refuses_a_config_of_another_algorithm_before_training(tmp_path) -
     assert not any(tmp_path.iterdir())  # nothing saved (the shipped ppo-dr model would have been replaced)
 
 
+def test_train_out_that_is_a_file_is_refused_before_training(tmp_path, capsys, monkeypatch) -> None:
+    """It trained first, then failed with a bare "File exists"; now one line, nothing trained."""
+    import agents.baselines.rl
+
+    def no_training(*args, **kwargs):
+        raise AssertionError("trained before checking --out")
+
+    monkeypatch.setattr(agents.baselines.rl, "train", no_training)
+    existing = tmp_path / "models.txt"
+    existing.write_text("mine\n", encoding="utf-8")
+    assert main(["train", "--algo", "ppo", "--scenario", "cut-in", "--steps", "64", "--out", str(existing)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == (f"av-mpc train: error: --out {existing} is a file, but --out must be a directory (the folder "
+                   "of the model); choose another --out: an existing directory, or a path that does not exist yet "
+                   "(it is created)"), err
+    assert existing.read_text(encoding="utf-8") == "mine\n"
+
+
 def test_run_experiment_refuses_a_string_for_a_list() -> None:
     from agents.evaluation.api import run_experiment
 

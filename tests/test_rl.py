@@ -173,3 +173,16 @@ def test_ppo_dr_trains_over_lag_ranges_and_is_found_by_name(tmp_path: Path) -> N
     assert agent.model_path("cut-in") == path
     with pytest.raises(FileNotFoundError, match="av-mpc train --algo ppo --config ppo-dr --scenario leader-braking"):
         agent.model_path("leader-braking")
+
+
+def test_training_takes_whole_rollouts_and_says_so(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A budget of 100 steps trains one whole rollout (2 x 256): the note and the progress bar
+    say 512, as SB3 does (the bar counted to 512 of 100 without a word)."""
+    path = rl.train("ppo", "cut-in", 100, seed=0, out_dir=tmp_path, config=TINY_PPO, progress=True)
+    meta = json.loads(rl.sidecar_path(path).read_text())
+    assert meta["trained_timesteps"] == rl.trained_steps(rl.load_rl_config("ppo", TINY_PPO).train, 100) == 512
+    err = capsys.readouterr().err
+    assert "note: ppo trains in whole rollouts of 512 env steps: 512 steps for a budget of 100" in err
+    sac = {"train": {"n_envs": 3, "train_freq": 8, "learning_starts": 1000}}  # no update: fast
+    meta = json.loads(rl.sidecar_path(rl.train("sac", "cut-in", 100, 0, tmp_path, config=sac)).read_text())
+    assert meta["trained_timesteps"] == rl.trained_steps(rl.load_rl_config("sac", sac).train, 100) == 120

@@ -54,6 +54,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 import time
 from dataclasses import dataclass, field
 from importlib import metadata
@@ -327,15 +328,19 @@ def train(
     import torch  # noqa: PLC0415 (optional dependency, present with SB3)
 
     torch.set_num_threads(tc.torch_threads)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)  # before training: a bad --out fails at once
+    trained = trained_steps(tc, budget)
+    if progress and trained != budget:
+        print(f"note: {algo} trains in whole rollouts of {_rollout_steps(tc)} env steps: {trained} steps for "
+              f"a budget of {budget}", file=sys.stderr)
     vec_env = _make_vec_env(scenario, randomized, cfg.env, tc.n_envs, cfg.domain_randomization)
     try:
         model = cls("MlpPolicy", vec_env, seed=seed, device=cfg.device, verbose=0, **tc.sb3_kwargs())
         t0 = time.perf_counter()
-        callback = _progress_callback(budget, f"{algo} {scenario}") if progress else None
+        callback = _progress_callback(trained, f"{algo} {scenario}") if progress else None
         model.learn(total_timesteps=budget, callback=callback)
         wall_s = time.perf_counter() - t0
-        out_dir = Path(out_dir)
-        out_dir.mkdir(parents=True, exist_ok=True)
         zip_path = out_dir / model_filename(algo, scenario, seed, cfg.model_name)
         model.save(zip_path)
         meta = _sidecar(algo, scenario, randomized, budget, seed, cfg, vec_env, model, wall_s)
@@ -343,6 +348,18 @@ def train(
         vec_env.close()
     sidecar_path(zip_path).write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n", encoding="utf-8")
     return zip_path
+
+
+def _rollout_steps(tc: PPOTrainConfig | SACTrainConfig) -> int:
+    """Env steps SB3 collects between budget checks: PPO a whole rollout (n_steps per env),
+    SAC train_freq steps of every env."""
+    return tc.n_steps * tc.n_envs if isinstance(tc, PPOTrainConfig) else tc.train_freq * tc.n_envs
+
+
+def trained_steps(tc: PPOTrainConfig | SACTrainConfig, budget: int) -> int:
+    """The env steps ``model.learn(total_timesteps=budget)`` takes: SB3 stops at the first
+    whole rollout at or beyond the budget (PPO with 4 x 512: 2048 steps for a budget of 64)."""
+    return -(-budget // _rollout_steps(tc)) * _rollout_steps(tc)
 
 
 def _progress_callback(total: int, desc: str) -> Any:

@@ -284,7 +284,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from tqdm import tqdm  # noqa: PLC0415
 
     from agents.evaluation.report import comparison_table, write_report  # noqa: PLC0415
-    from agents.evaluation.results import ResultsDir, check_results_path  # noqa: PLC0415
+    from agents.evaluation.results import ResultsDir  # noqa: PLC0415
     from agents.evaluation.runner import run_tasks, tasks_of  # noqa: PLC0415
     from agents.evaluation.sweep import columns as sweep_columns  # noqa: PLC0415
     from agents.evaluation.sweep import episode_count, validate_tasks  # noqa: PLC0415
@@ -299,7 +299,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         raise ConfigError(f"experiment {exp.name!r} has no agents; add --agent A")
     executor, workers, ray_options = _executor_of(args)
     out = args.out or Path("results") / f"{exp.name}-{time.strftime('%Y%m%d-%H%M%S')}"
-    check_results_path(out)
+    check_out_dir(out, "the results folder")
     run, run_scenarios = select_agents(exp, args.only_agent), select_scenarios(exp, args.only_scenario)
     all_tasks = tasks_of(exp, all_traces=args.all_traces)  # the folder's rows: the whole experiment
     tasks = [t for t in all_tasks if t.agent.name in run and t.scenario in run_scenarios]
@@ -396,10 +396,26 @@ def cmd_train(args: argparse.Namespace) -> int:
     from av_mpc_env.registry import resolve_scenario  # noqa: PLC0415
 
     name = resolve_scenario(args.scenario)[0]  # a YAML file is registered under its name
+    check_out_dir(args.out, "the folder of the model")  # before training, not after
     path = train(args.algo, name, args.steps, args.seed, args.out, config=args.overrides,
                  randomized=not args.default_variant, progress=True, agent_config=args.config)
     print(f"saved {path}; evaluate it with: av-mpc evaluate --scenario {args.scenario} --agent rl:{path}")
     return 0
+
+
+def check_out_dir(path: Path, what: str) -> None:
+    """Refuse, before any work, an ``--out`` directory that is a file or lies inside one:
+    making it would fail with a bare "File exists" / "Not a directory" (after training, for
+    ``train``), which does not say that ``--out`` names a directory."""
+    for p in (path, *path.parents):
+        if p.exists():  # the nearest existing path is what the command would create DIR in
+            if not p.is_dir():
+                where = "is a file" if p == path else f"is inside {p}, which is a file"
+                raise NotADirectoryError(
+                    f"--out {path} {where}, but --out must be a directory ({what}); choose another "
+                    "--out: an existing directory, or a path that does not exist yet (it is created)"
+                )
+            return
 
 
 def cmd_report(args: argparse.Namespace) -> int:

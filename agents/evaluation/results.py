@@ -356,21 +356,6 @@ class ResultsDir:
         return data
 
 
-def check_results_path(path: Path) -> None:
-    """Refuse, before any work, a results directory that is a file or lies inside one: making
-    it would fail with a bare "File exists" / "Not a directory", which does not say that
-    ``--out`` names a directory."""
-    for p in (path, *path.parents):
-        if p.exists():  # the nearest existing path is what the run would create DIR in
-            if not p.is_dir():
-                where = "is a file" if p == path else f"is inside {p}, which is a file"
-                raise NotADirectoryError(
-                    f"--out {path} {where}, but --out must be a directory (the results folder); choose another "
-                    "--out: an existing results directory, or a path that does not exist yet (the run creates it)"
-                )
-            return
-
-
 #: What to do about a damaged file of a results directory (the run wrote it; nothing rebuilds it).
 _DAMAGED = "the file is damaged: restore it from a copy, or run the experiment again into another --out"
 
