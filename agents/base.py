@@ -22,7 +22,6 @@ import dataclasses
 import importlib
 from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
 import gymnasium as gym
@@ -145,17 +144,12 @@ def make_agent(name: str, config: dict[str, Any] | None = None) -> Agent:
         raise ConfigError(f"{name} config: expected a mapping of overrides (or None), got "
                           f"{type(config).__name__} {config!r}")
     if name.startswith("rl:"):
-        path = Path(name[3:])
-        if not path.is_file():
-            raise FileNotFoundError(
-                f"RL model file not found: {path}; train one with "
-                "`av-mpc train --algo ppo --scenario <scenario>` (it prints the path)"
-            )
-        try:
-            from agents.baselines.rl import load_rl_agent  # noqa: PLC0415 (torch is optional)
+        from agents.baselines.rl import load_rl_agent  # noqa: PLC0415 (needs SB3 only to load)
+
+        try:  # the path is resolved (PATH or PATH.zip) and a missing file reported before SB3 is needed
+            return load_rl_agent(name[3:], config or {})
         except ImportError as exc:
-            raise RuntimeError(f'rl:{path} needs the rl extra: pip install -e ".[rl]" ({exc})') from exc
-        return load_rl_agent(str(path), config or {})
+            raise RuntimeError(f'{name} needs the rl extra: pip install -e ".[rl]" ({exc})') from exc
     entry = _entry(name)
     merged = deep_merge(load_agent_config(name), config or {})
     module_name, attr = entry.factory.split(":")

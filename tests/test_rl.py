@@ -104,6 +104,20 @@ def test_sac_exploration_options_reach_sb3_and_the_sidecar(tmp_path: Path) -> No
         rl.load_rl_config("sac", {"train": {"target_entropy": "high"}})
 
 
+def test_rl_path_may_leave_off_zip_as_sb3_does(ppo_model: Path, tmp_path: Path, capsys) -> None:
+    """rl:models/ppo-cut-in-seed0 is models/ppo-cut-in-seed0.zip for make_agent and the CLI as
+    it was for load_rl_agent (make_agent said "RL model file not found ... train one")."""
+    from agents.evaluation.cli import main
+
+    stem = ppo_model.with_suffix("")
+    assert make_agent(f"rl:{stem}").path == ppo_model == rl.resolve_model_file(stem)
+    out = tmp_path / "run"
+    assert main(["evaluate", "--scenario", "cut-in", "--agent", f"rl:{stem}", "--quiet", "--no-figures",
+                 "--out", str(out)]) == 0, capsys.readouterr().err
+    with pytest.raises(FileNotFoundError, match=r"nope or .*nope\.zip; train one"):
+        make_agent(f"rl:{tmp_path / 'nope'}")
+
+
 def test_missing_model_file_names_the_path(tmp_path: Path) -> None:
     missing = tmp_path / "nope.zip"
     with pytest.raises(FileNotFoundError, match=r"nope\.zip") as exc:

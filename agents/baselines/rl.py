@@ -497,20 +497,28 @@ def load_rl_agent(path: str | Path, config: dict[str, Any] | None = None) -> RLA
     :raises FileNotFoundError: the file does not exist (the message says how to train one).
     """
     cfg = from_dict(LoadConfig, config or {}, where="rl agent config")
-    zip_path = _resolve_model_file(Path(path))
+    zip_path = resolve_model_file(path)
     meta = _read_sidecar(zip_path)
     model, algo = _load_model(zip_path, meta.get("algo"), cfg.device)
     return RLAgent(model, zip_path, algo, meta, name=f"rl:{path}")
 
 
-def _resolve_model_file(path: Path) -> Path:
+def resolve_model_file(path: str | Path) -> Path:
+    """The model file ``rl:PATH`` names: ``PATH``, else ``PATH.zip`` (SB3's ``save`` and
+    ``load`` add ``.zip``, so ``models/ppo-cut-in-seed0`` names ``models/ppo-cut-in-seed0.zip``).
+
+    The one place that resolves the path of ``rl:PATH``, so that the evaluation's checks, the
+    loader and the Ray executor's model shipping agree on which file it is.
+    :raises FileNotFoundError: neither exists (the message says how to train one).
+    """
+    path = Path(path)
     candidates = [path] if path.suffix == ".zip" else [path, path.with_name(path.name + ".zip")]
     for c in candidates:
         if c.is_file():
             return c
     raise FileNotFoundError(
-        f"RL model file not found: {path}; train one with e.g. "
-        f"`av-mpc train --algo ppo --scenario S --out {path.parent}` (or agents.baselines.rl.train)"
+        f"RL model file not found: {' or '.join(map(str, candidates))}; train one with e.g. "
+        f"`av-mpc train --algo ppo --scenario S --out {path.parent}` (it prints the path; or agents.baselines.rl.train)"
     )
 
 
@@ -614,5 +622,5 @@ def make_sac_sde(config: dict[str, Any]) -> ScenarioModelAgent:
 __all__ = [
     "ALGOS", "RL_AGENT_ALGOS", "LoadConfig", "PPOAgentConfig", "PPOTrainConfig", "RLAgent", "SACAgentConfig",
     "SACTrainConfig", "ScenarioModelAgent", "load_rl_agent", "load_rl_config", "make_ppo", "make_sac",
-    "make_sac_sde", "make_training_env", "model_filename", "train", "train_command",
+    "make_sac_sde", "make_training_env", "model_filename", "resolve_model_file", "train", "train_command",
 ]

@@ -217,9 +217,9 @@ def model_files(spec: AgentSpec, scenarios: Sequence[str]) -> tuple[list[Path], 
     from agents.base import load_agent_config, make_agent  # noqa: PLC0415
 
     if spec.agent.startswith("rl:"):
-        from agents.baselines.rl import _resolve_model_file  # noqa: PLC0415
+        from agents.baselines.rl import resolve_model_file  # noqa: PLC0415
 
-        zips = [_resolve_model_file(Path(spec.agent[3:]))]
+        zips = [resolve_model_file(spec.agent[3:])]
     else:
         # only agents configured with a model_dir (ppo, sac) read files: no controller is built
         if "model_dir" not in deep_merge(load_agent_config(spec.agent), spec.config):
