@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 
 import gymnasium as gym
@@ -26,6 +27,11 @@ TINY_SAC = {"train": {"learning_starts": 100, "batch_size": 64, "net_arch": [32,
 def ppo_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("ppo")
     return rl.train("ppo", "cut-in", 2048, seed=3, out_dir=out, config=TINY_PPO)
+
+
+@pytest.fixture(scope="module")
+def sac_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return rl.train("sac", "cut-in", 200, seed=0, out_dir=tmp_path_factory.mktemp("sac"), config=TINY_SAC)
 
 
 def _run_episode(agent, scenario: str = "cut-in", seed: int = 0) -> dict:
@@ -116,6 +122,51 @@ def test_rl_path_may_leave_off_zip_as_sb3_does(ppo_model: Path, tmp_path: Path, 
                  "--out", str(out)]) == 0, capsys.readouterr().err
     with pytest.raises(FileNotFoundError, match=r"nope or .*nope\.zip; train one"):
         make_agent(f"rl:{tmp_path / 'nope'}")
+
+
+def _copy_model(source: Path, target: Path, size: int | None = None, sidecar: Path | None = None) -> Path:
+    """``target``: the first ``size`` bytes of the model ``source`` (all: None), with ``sidecar``
+    copied as its sidecar if given."""
+    target.parent.mkdir(parents=True, exist_ok=True)
+    target.write_bytes(source.read_bytes()[:size])
+    if sidecar is not None:
+        rl.sidecar_path(target).write_text(sidecar.read_text())
+    return target
+
+
+def test_damaged_or_other_algorithm_models_are_one_line_before_the_results_folder(
+    ppo_model: Path, sac_model: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A truncated zip was an AssertionError traceback ('No data found in the saved file'), a SAC
+    zip whose sidecar says ppo a TypeError traceback (exit 1); named agents failed in every
+    episode after the results folder existed. Now: exit 2, one line naming the file, no folder."""
+    from agents.evaluation.cli import main
+
+    ppo_side = rl.sidecar_path(ppo_model)
+    trunc = _copy_model(ppo_model, tmp_path / "trunc.zip", ppo_model.stat().st_size // 2, ppo_side)
+    sac_as_ppo = _copy_model(sac_model, tmp_path / "sac_as_ppo.zip", sidecar=ppo_side)
+    _copy_model(ppo_model, tmp_path / "models" / "ppo-cut-in-seed0.zip", 1000)  # named ppo: damaged
+    _copy_model(sac_model, tmp_path / "models" / "ppo-leader-braking-seed0.zip")  # named ppo: a SAC model
+    monkeypatch.chdir(tmp_path)  # ppo's model_dir "models" is looked up in the working directory first
+    cases = [
+        ("cut-in", f"rl:{trunc}", rf"{trunc}: the file is damaged or not a stable-baselines3 PPO model \(ppo: "
+                                  r"AssertionError: No data found in the saved file\); train it again"),
+        ("cut-in", f"rl:{sac_as_ppo}", rf"{sac_as_ppo} is a SAC model, not a PPO one \(its sidecar "
+                                       r"sac_as_ppo\.json says ppo\)"),
+        ("cut-in", "ppo", r"models/ppo-cut-in-seed0\.zip: the file is damaged .* train it again with: "
+                          r"av-mpc train --algo ppo --scenario cut-in --seed 0 --out models"),
+        ("leader-braking", "ppo", r"models/ppo-leader-braking-seed0\.zip is a SAC model, not a PPO one "
+                                  r"\(agent ppo loads PPO models\)"),
+    ]
+    for scenario, agent, message in cases:
+        out = tmp_path / "run"
+        assert main(["evaluate", "--scenario", scenario, "--agent", agent, "--quiet", "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert re.search(message, err) and err.count("\n") == 1 and "Traceback" not in err, err
+        assert not out.exists()
+    with pytest.raises(ValueError, match="is a SAC model"):
+        rl.load_rl_agent(sac_as_ppo)
+    assert rl.load_rl_agent(_copy_model(sac_model, tmp_path / "no_sidecar.zip")).algo == "sac"
 
 
 def test_missing_model_file_names_the_path(tmp_path: Path) -> None:

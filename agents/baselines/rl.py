@@ -454,10 +454,16 @@ class RLAgent:
         self._high: np.ndarray | None = None
         self._shape: tuple[int, ...] = tuple(model.action_space.shape)
 
-    def reset(self, observation_space: gym.Space, action_space: gym.Space, info: dict[str, Any]) -> None:
-        """Check that the env's spaces are the ones the model was trained on."""
+    def check_env(self, scenario: str, observation_space: gym.Space, action_space: gym.Space) -> None:
+        """Refuse an env whose spaces are not the ones the model was trained on; the evaluation
+        calls it once per env before any episode (:func:`agents.evaluation.runner.check_agents`),
+        ``reset`` at every episode. ``scenario`` is unused: this agent has one model."""
         _check_space("observation", self.model.observation_space, observation_space, self.path)
         _check_space("action", self.model.action_space, action_space, self.path)
+
+    def reset(self, observation_space: gym.Space, action_space: gym.Space, info: dict[str, Any]) -> None:
+        """Check that the env's spaces are the ones the model was trained on."""
+        self.check_env(str(info.get("scenario", "")), observation_space, action_space)
         if not isinstance(action_space, gym.spaces.Box):
             raise ValueError(f"{self.name}: needs a Box action space, got {action_space}")
         self._low = np.asarray(action_space.low, dtype=np.float32)
@@ -495,11 +501,14 @@ def load_rl_agent(path: str | Path, config: dict[str, Any] | None = None) -> RLA
 
     The algorithm comes from the JSON sidecar, else PPO then SAC are tried.
     :raises FileNotFoundError: the file does not exist (the message says how to train one).
+    :raises ValueError: the file is damaged, or a model of another algorithm than its sidecar's.
     """
     cfg = from_dict(LoadConfig, config or {}, where="rl agent config")
     zip_path = resolve_model_file(path)
     meta = _read_sidecar(zip_path)
-    model, algo = _load_model(zip_path, meta.get("algo"), cfg.device)
+    stated = meta.get("algo")
+    model, algo = _load_model(zip_path, stated, cfg.device, f"its sidecar {sidecar_path(zip_path).name} says {stated}",
+                              "train it again (`av-mpc train` prints the path)")
     return RLAgent(model, zip_path, algo, meta, name=f"rl:{path}")
 
 
@@ -533,16 +542,35 @@ def _read_sidecar(zip_path: Path) -> dict[str, Any]:
     return data if isinstance(data, dict) else {}
 
 
-def _load_model(zip_path: Path, algo: str | None, device: str) -> tuple[Any, str]:
-    if algo is not None:
-        return _algo_class(algo).load(zip_path, device=device), _check_algo(algo)
-    errors = []
-    for name in ALGOS:
+def _load_model(zip_path: Path, algo: str | None, device: str, expected: str = "", fix: str = "") -> tuple[Any, str]:
+    """The SB3 model in ``zip_path`` and its algorithm: ``algo`` (from the sidecar, or the
+    agent's own), else the first of :data:`ALGOS` that loads it.
+
+    A file that does not load is one ValueError saying why, because SB3's own errors do not:
+    a model of another algorithm (SB3: ``TypeError: SACPolicy() got multiple values for
+    keyword argument 'use_sde'``) or a damaged file (``AssertionError: No data found in the
+    saved file``). The other algorithms are tried only then, to name the one it is.
+
+    :param expected: why ``algo`` was expected, for the message (e.g. "its sidecar x.json says ppo").
+    :param fix: what to do, for the message (e.g. the command that trains the model again).
+    """
+    classes = {name: _algo_class(name) for name in ALGOS}  # ImportError (no SB3) is not a damaged file
+    tried = ALGOS if algo is None else (_check_algo(algo),)
+    errors: list[str] = []
+    for name in tried:
         try:
-            return _algo_class(name).load(zip_path, device=device), name
-        except Exception as exc:  # noqa: BLE001 (wrong algorithm class: try the next one)
-            errors.append(f"{name}: {type(exc).__name__}: {exc}")
-    raise ValueError(f"{zip_path}: not a loadable PPO or SAC model ({'; '.join(errors)})")
+            return classes[name].load(zip_path, device=device), name
+        except Exception as exc:  # noqa: BLE001 (SB3 raises anything on a file it cannot read)
+            errors.append(f"{name}: {type(exc).__name__}: {' '.join(str(exc).split())}")
+    fix = f"; {fix}" if fix else ""
+    for other in (name for name in ALGOS if name not in tried):
+        try:
+            classes[other].load(zip_path, device=device)
+        except Exception:  # noqa: BLE001 (not this algorithm's model either)
+            continue
+        raise ValueError(f"{zip_path} is a {other.upper()} model, not a {tried[0].upper()} one ({expected}){fix}")
+    what = "a stable-baselines3 model" if algo is None else f"a stable-baselines3 {algo.upper()} model"
+    raise ValueError(f"{zip_path}: the file is damaged or not {what} ({'; '.join(errors)}){fix}")
 
 
 class ScenarioModelAgent:
@@ -578,16 +606,30 @@ class ScenarioModelAgent:
         """The command that trains the model :meth:`model_path` looks for on ``scenario``."""
         return f"{train_command(self.algo, scenario, self.config.seed, self.config.model_name)} --out {self.config.model_dir}"
 
+    def agent_for(self, scenario: str) -> RLAgent:
+        """The model of ``scenario`` behind the Agent protocol, loaded at the first call.
+
+        :raises FileNotFoundError: no model (:meth:`model_path`); ValueError: a damaged file or
+            a model of another algorithm (:func:`_load_model`).
+        """
+        if scenario not in self._agents:
+            path = self.model_path(scenario)
+            meta = _read_sidecar(path)
+            model, _ = _load_model(path, self.algo, self.config.device, f"agent {self.name} loads {self.algo.upper()} models",
+                                   f"train it again with: {self.train_command(scenario)}")
+            self._agents[scenario] = RLAgent(model, path, self.algo, meta, name=self.name)
+        return self._agents[scenario]
+
+    def check_env(self, scenario: str, observation_space: gym.Space, action_space: gym.Space) -> None:
+        """Load the model of ``scenario`` and check it against the env's spaces: the
+        evaluation calls it before any episode (:func:`agents.evaluation.runner.check_agents`)."""
+        self.agent_for(scenario).check_env(scenario, observation_space, action_space)
+
     def reset(self, observation_space: gym.Space, action_space: gym.Space, info: dict[str, Any]) -> None:
         scenario = info.get("scenario")
         if not scenario:
             raise ValueError(f"{self.algo}: the reset info has no 'scenario'; cannot choose a model")
-        if scenario not in self._agents:
-            path = self.model_path(scenario)
-            meta = _read_sidecar(path)
-            model, _ = _load_model(path, self.algo, self.config.device)
-            self._agents[scenario] = RLAgent(model, path, self.algo, meta, name=self.name)
-        self._current = self._agents[scenario]
+        self._current = self.agent_for(scenario)
         self._current.reset(observation_space, action_space, info)
 
     def act(self, obs: Any) -> np.ndarray:

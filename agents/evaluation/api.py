@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.evaluation.experiment import DEFAULT_EXPERIMENT, Experiment, load_experiment, with_overrides
-from agents.evaluation.runner import COLUMNS, run_tasks, tasks_of
+from agents.evaluation.runner import COLUMNS, check_agents, run_tasks, tasks_of
 from agents.evaluation.sweep import validate_tasks
 
 
@@ -49,6 +49,7 @@ def run_experiment(
     exp = with_overrides(exp, scenarios, agents, episodes, seed, randomized)
     tasks = tasks_of(exp, all_traces=traces)
     validate_tasks(tasks)  # a bad sweep cell is a ConfigError before any episode
+    check_agents(tasks)  # so is an RL model that does not load or does not fit its env
     order = {t.key: i for i, t in enumerate(tasks)}
     results = sorted(run_tasks(tasks, executor, workers), key=lambda r: order[r.task.key])
     rows = [r.row for r in results]

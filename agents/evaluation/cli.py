@@ -285,7 +285,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
     from agents.evaluation.report import comparison_table, write_report  # noqa: PLC0415
     from agents.evaluation.results import ResultsDir  # noqa: PLC0415
-    from agents.evaluation.runner import run_tasks, tasks_of  # noqa: PLC0415
+    from agents.evaluation.runner import check_agents, run_tasks, tasks_of  # noqa: PLC0415
     from agents.evaluation.sweep import columns as sweep_columns  # noqa: PLC0415
     from agents.evaluation.sweep import episode_count, validate_tasks  # noqa: PLC0415
     from agents.progress import progress_bar  # noqa: PLC0415
@@ -315,8 +315,10 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     validate_tasks(tasks)  # every sweep cell's config, before any file or episode
     if args.resume and not (Path(out) / "experiment.yaml").exists() and not args.quiet:
         print(f"note: {out} holds no run yet; --resume starts a new one there", file=sys.stderr)
+    configs = resolved_configs(exp, run, run_scenarios)  # missing RL models: all their train commands
+    check_agents(tasks)  # the RL models load and fit their envs
     res = ResultsDir(out, sweep_columns(exp))
-    res.start(to_dict(exp), resolved_configs(exp, run, run_scenarios), resume=args.resume)
+    res.start(to_dict(exp), configs, resume=args.resume)
     if exp.episodes > 1 and not args.quiet:
         for s in exp.scenarios:
             if len(exp.seeds_for(s)) == 1:

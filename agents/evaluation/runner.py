@@ -12,10 +12,11 @@ counters (:class:`~agents.base.AgentStats`), never their own timing.
 from __future__ import annotations
 
 import itertools
+import json
 import os
 import time
 from collections.abc import Callable, Iterable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import gymnasium as gym
@@ -152,10 +153,7 @@ def run_episode(task: EpisodeTask) -> EpisodeResult:
     if task.scenario_entry is not None:
         ensure_registered(task.scenario_entry)  # a fresh worker process knows the built-ins only
     agent = make_agent(task.agent.agent, task.agent.config)
-    obs_type = getattr(agent, "observation", "scene")
-    config = deep_merge(task.env_config, {"observation": {"type": obs_type}, "metrics": {"trace": task.keep_trace}})
-    render_mode = "rgb_array" if task.video_path else None
-    env = gym.make(av_mpc_env.env_id(task.scenario, task.randomized), config=config, render_mode=render_mode)
+    env = make_env(task, agent)
     video = None
     try:
         obs, info = env.reset(seed=task.seed)
@@ -201,6 +199,46 @@ def run_episode(task: EpisodeTask) -> EpisodeResult:
         "lane_change_taken": float(stats.lane_change_taken),
     }
     return EpisodeResult(task, row, info.get("episode_trace"), stats, time.perf_counter() - start)
+
+
+def make_env(task: EpisodeTask, agent: Agent) -> gym.Env:
+    """The env of ``task``'s episode: its env config, with the observation ``agent`` reads
+    (every agent gets its own) and the per-step trace if the task keeps it."""
+    obs_type = getattr(agent, "observation", "scene")
+    config = deep_merge(task.env_config, {"observation": {"type": obs_type}, "metrics": {"trace": task.keep_trace}})
+    render_mode = "rgb_array" if task.video_path else None
+    return gym.make(av_mpc_env.env_id(task.scenario, task.randomized), config=config, render_mode=render_mode)
+
+
+def check_agents(tasks: Iterable[EpisodeTask]) -> None:
+    """Let each agent that can (a ``check_env(scenario, observation_space, action_space)``
+    method: the RL agents, which load their trained models for it) check every distinct env
+    of its tasks once, before any episode.
+
+    Why: a damaged model file, a model of another algorithm or one trained on other spaces
+    would otherwise fail in every episode, after the results folder exists; here it is one
+    error. Each distinct agent is made once, and checked once per distinct env (built, not reset).
+    """
+    agents: dict[str, Any] = {}
+    checked: set[str] = set()
+    for task in tasks:
+        agent_key = json.dumps([task.agent.agent, task.agent.config], sort_keys=True, default=str)
+        env_key = json.dumps([agent_key, task.scenario, task.randomized, task.env_config], sort_keys=True, default=str)
+        if env_key in checked:
+            continue
+        checked.add(env_key)
+        if agent_key not in agents:
+            agents[agent_key] = make_agent(task.agent.agent, task.agent.config)
+        check = getattr(agents[agent_key], "check_env", None)
+        if not callable(check):
+            continue
+        if task.scenario_entry is not None:
+            ensure_registered(task.scenario_entry)
+        env = make_env(replace(task, keep_trace=False, video_path=None), agents[agent_key])
+        try:
+            check(task.scenario, env.observation_space, env.action_space)
+        finally:
+            env.close()
 
 
 def run_tasks(
