@@ -10,6 +10,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+import yaml
 
 pytest.importorskip("stable_baselines3")
 
@@ -21,6 +22,9 @@ from av_mpc_env.config import ConfigError
 #: A small PPO: 2 envs x 256 steps per rollout, 2 epochs -> about 2000 steps in a few seconds.
 TINY_PPO = {"train": {"n_envs": 2, "n_steps": 256, "batch_size": 128, "n_epochs": 2}}
 TINY_SAC = {"train": {"learning_starts": 100, "batch_size": 64, "net_arch": [32, 32]}}
+#: One rollout of 64 steps: a model that only needs to exist (its env and spaces are tested).
+ONE_ROLLOUT = {"n_envs": 1, "n_steps": 64, "batch_size": 64, "n_epochs": 1}
+VELOCITY = {"action": {"mode": "velocity"}}
 
 
 @pytest.fixture(scope="module")
@@ -32,6 +36,13 @@ def ppo_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="module")
 def sac_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return rl.train("sac", "cut-in", 200, seed=0, out_dir=tmp_path_factory.mktemp("sac"), config=TINY_SAC)
+
+
+@pytest.fixture(scope="module")
+def velocity_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """PPO trained with action.mode velocity: the same Box(-1, 1, (2,)) as acceleration."""
+    out = tmp_path_factory.mktemp("velocity")
+    return rl.train("ppo", "cut-in", 64, seed=0, out_dir=out, config={"env": VELOCITY, "train": ONE_ROLLOUT})
 
 
 def _run_episode(agent, scenario: str = "cut-in", seed: int = 0) -> dict:
@@ -251,3 +262,81 @@ def test_training_takes_whole_rollouts_and_says_so(tmp_path: Path, capsys: pytes
     sac = {"train": {"n_envs": 3, "train_freq": 8, "learning_starts": 1000}}  # no update: fast
     meta = json.loads(rl.sidecar_path(rl.train("sac", "cut-in", 100, 0, tmp_path, config=sac)).read_text())
     assert meta["trained_timesteps"] == rl.trained_steps(rl.load_rl_config("sac", sac).train, 100) == 120
+
+
+def test_rl_agent_runs_on_the_env_it_was_trained_on(velocity_model: Path, tmp_path: Path, capsys) -> None:
+    """rl:PATH runs on its sidecar's env_overrides, applied as an entry's env is (a velocity-mode
+    model ran in acceleration mode, the same Box, without a word); a conflicting experiment
+    setting is refused up front, naming both values."""
+    from agents.evaluation.api import run_experiment
+    from agents.evaluation.cli import main
+    from agents.evaluation.experiment import AgentSpec, Experiment
+
+    agent = f"rl:{velocity_model}"
+    columns = ["min_front_gap_m", "rms_jerk", "return", "decision_steps"]
+    auto = run_experiment(scenarios=["cut-in"], agents=[agent])[columns]
+    by_hand = run_experiment(Experiment(agents=(AgentSpec(agent, env=VELOCITY),)))[columns]
+    assert auto.equals(by_hand), (auto, by_hand)
+    out = tmp_path / "run"
+    assert main(["evaluate", "--scenario", "cut-in", "--agent", agent, "--quiet", "--no-figures", "--out", str(out)]) == 0
+    assert yaml.safe_load((out / "experiment.yaml").read_text())["agents"][0]["env"] == VELOCITY
+    exp = tmp_path / "x.yaml"
+    exp.write_text(f"name: x\nscenarios: [cut-in]\nenv: {{action: {{mode: acceleration}}}}\nagents: ['{agent}']\n")
+    assert main(["evaluate", "--experiment", str(exp), "--quiet", "--out", str(tmp_path / "refused")]) == 2
+    err = capsys.readouterr().err
+    assert (f"its model was trained with action.mode = 'velocity' (its sidecar {rl.sidecar_path(velocity_model)}), "
+            "but the experiment's env sets action.mode = 'acceleration'") in err and err.count("\n") == 1, err
+    assert not (tmp_path / "refused").exists()
+    from agents.evaluation.experiment import with_training_envs
+
+    sweep = {"env.action.mode": ["acceleration", "velocity"]}
+    with pytest.raises(ConfigError, match=r"the sweep runs env\.action\.mode at \['acceleration', 'velocity'\]; .*"
+                                          r"cells: \{env\.action\.mode: \['velocity'\]\}"):
+        with_training_envs(Experiment(agents=(AgentSpec(agent),), sweep=sweep))
+    only = Experiment(agents=(AgentSpec(agent, cells={"env.action.mode": ["velocity"]}),), sweep=sweep)
+    assert with_training_envs(only).agents[0].env == VELOCITY
+
+
+def test_named_rl_agents_run_on_their_config_env_which_the_model_must_match(velocity_model: Path, tmp_path: Path) -> None:
+    """ppo's config env is its training env: applied at evaluation (it was ignored), and a model
+    whose sidecar says another env is refused when loaded, with what to do."""
+    from agents.evaluation.experiment import AgentSpec, Experiment
+    from agents.evaluation.runner import tasks_of
+
+    models = tmp_path / "models"
+    _copy_model(velocity_model, models / "ppo-cut-in-seed0.zip", sidecar=rl.sidecar_path(velocity_model))
+    plain = {"model_dir": str(models)}
+    with pytest.raises(ValueError, match=r"was trained with env overrides \{'action': \{'mode': 'velocity'\}\} "
+                                         r"\(ppo-cut-in-seed0\.json\), but agent ppo's config env is \{\}") as exc:
+        make_agent("ppo", plain).agent_for("cut-in")
+    assert "rl:" in str(exc.value)
+    config = {**plain, "env": VELOCITY}
+    assert isinstance(make_agent("ppo", config).agent_for("cut-in"), rl.RLAgent)
+    from agents.evaluation.experiment import with_training_envs
+
+    exp = with_training_envs(Experiment(agents=(AgentSpec("ppo", config=config),)))
+    assert [t.env_config for t in tasks_of(exp)] == [VELOCITY]
+    shipped = with_training_envs(Experiment(agents=(AgentSpec("ppo"), AgentSpec("ppo-dr"), AgentSpec("sac"))))
+    assert all(a.env == {} for a in shipped.agents)  # the shipped models: trained on the scenarios as they are
+
+
+def test_a_model_trained_with_other_observation_settings_runs_or_is_refused_before_the_folder(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str],
+) -> None:
+    """vehicles_count 3 (observation 25 long, not 55): with its sidecar the episodes get that
+    observation (every episode failed, after the folder existed); without one, the space
+    mismatch is one error before the folder."""
+    from agents.evaluation.cli import main
+
+    model = rl.train("ppo", "cut-in", 64, seed=0, out_dir=tmp_path / "m",
+                     config={"env": {"observation": {"vehicles_count": 3}}, "train": ONE_ROLLOUT})
+    out = tmp_path / "run"
+    assert main(["evaluate", "--scenario", "cut-in", "--agent", f"rl:{model}", "--quiet", "--no-figures",
+                 "--out", str(out)]) == 0, capsys.readouterr().err
+    assert len((out / "episodes.csv").read_text().splitlines()) == 2 and not (out / "errors.jsonl").exists()
+    rl.sidecar_path(model).unlink()
+    capsys.readouterr()
+    assert main(["evaluate", "--scenario", "cut-in", "--agent", f"rl:{model}", "--quiet", "--out", str(tmp_path / "r2")]) == 2
+    err = capsys.readouterr().err
+    assert "was trained on observation space Box(-1.0, 1.0, (25,), float32) but the env gives" in err, err
+    assert err.count("\n") == 1 and not (tmp_path / "r2").exists()

@@ -12,8 +12,9 @@ Training env
     "kinematics"}})``: the normalized flat ``Box(-1, 1, (7 + 6 * vehicles_count,))`` float32
     observation (ego block, then the nearest vehicles, see :mod:`av_mpc_env.observations`) and
     the common action ``Box(-1, 1, (2,))`` = [longitudinal, steering]. Optional overrides of
-    the env config (e.g. reward weights) come from the agent config's ``env`` mapping; they
-    are stored in the sidecar. The randomized variant (default) draws the scenario's ranges at
+    the env config (e.g. reward weights, ``action.mode``) come from the agent config's ``env``
+    mapping; they are stored in the sidecar (``env_overrides``), and the evaluation runs the
+    model on them (:func:`training_env`). The randomized variant (default) draws the scenario's ranges at
     every reset from the env's seeded RNG. **Domain randomization** (``ppo-dr``,
     ``configs/agents/ppo-dr.yaml``): the config's ``domain_randomization`` ranges (e.g. the
     ego's ``ego.actuator.tau_s`` and ``dead_time_s``) are drawn as well, at every reset, on
@@ -496,6 +497,39 @@ def _check_space(kind: str, trained: gym.Space, given: gym.Space, path: Path) ->
         raise ValueError(f"RL model {path} was trained on {kind} space {trained} but the env gives {given}{hint}")
 
 
+def training_env(agent: str, config: dict[str, Any] | None = None) -> tuple[dict[str, Any], str]:
+    """The env overrides the model(s) of ``agent`` were trained with, and where they are read.
+
+    Why: a model acts on the spaces, and the meaning of the actions, of its training env; the
+    evaluation runs an RL agent's episodes on it (:func:`agents.evaluation.experiment.
+    with_training_envs`). Read without loading a model:
+
+    * ``rl:PATH``: the sidecar's ``env_overrides`` (``{}`` without a sidecar: unknown, the
+      spaces are still checked before any episode);
+    * a registered RL agent (``ppo``, ``ppo-dr``, ``sac``, ``sac-sde``): its config's ``env``, the
+      overrides its models are trained with; each model's sidecar must agree when it is loaded
+      (:meth:`ScenarioModelAgent.agent_for`);
+    * any other agent: ``({}, "")``.
+
+    :returns: (overrides, their source for messages: the sidecar, or the agent's config).
+    """
+    if agent.startswith("rl:"):
+        zip_path = resolve_model_file(agent[3:])
+        env = _read_sidecar(zip_path).get("env_overrides") or {}
+        side = sidecar_path(zip_path)
+        if not isinstance(env, dict):
+            raise ConfigError(f"{side}: env_overrides: expected a mapping of env config overrides, got {env!r}; "
+                              "the sidecar is damaged: train the model again")
+        return env, f"its sidecar {side}"
+    if agent in RL_AGENT_ALGOS:
+        from agents.base import make_agent  # noqa: PLC0415 (agents.base imports this module lazily)
+
+        model_agent = make_agent(agent, config)
+        if isinstance(model_agent, ScenarioModelAgent):
+            return model_agent.training_env, f"agent {agent}'s config env"
+    return {}, ""
+
+
 def load_rl_agent(path: str | Path, config: dict[str, Any] | None = None) -> RLAgent:
     """Load a saved PPO/SAC model (``make_agent("rl:PATH")``).
 
@@ -615,10 +649,30 @@ class ScenarioModelAgent:
         if scenario not in self._agents:
             path = self.model_path(scenario)
             meta = _read_sidecar(path)
+            self._check_sidecar_env(path, meta)
             model, _ = _load_model(path, self.algo, self.config.device, f"agent {self.name} loads {self.algo.upper()} models",
                                    f"train it again with: {self.train_command(scenario)}")
             self._agents[scenario] = RLAgent(model, path, self.algo, meta, name=self.name)
         return self._agents[scenario]
+
+    @property
+    def training_env(self) -> dict[str, Any]:
+        """The env overrides this agent's models are trained with (its config's ``env``)."""
+        return dict(self.config.env or {})
+
+    def _check_sidecar_env(self, path: Path, meta: dict[str, Any]) -> None:
+        """Refuse a model trained on another env than the config's ``env``, which is what its
+        episodes run on (:func:`training_env`): they would drive another env than the model's."""
+        if not meta:  # no sidecar: nothing recorded to compare (the spaces are still checked)
+            return
+        trained = meta.get("env_overrides") or {}
+        if json.dumps(trained, sort_keys=True) != json.dumps(self.training_env, sort_keys=True):
+            raise ValueError(
+                f"{path} was trained with env overrides {trained!r} ({sidecar_path(path).name}), but agent "
+                f"{self.name}'s config env is {self.training_env!r}, the env its episodes run on; give the agent "
+                f"config: {{env: {json.dumps(trained)}}}, or evaluate the model as rl:{path} (it runs on its own "
+                "training env)"
+            )
 
     def check_env(self, scenario: str, observation_space: gym.Space, action_space: gym.Space) -> None:
         """Load the model of ``scenario`` and check it against the env's spaces: the
@@ -665,4 +719,5 @@ __all__ = [
     "ALGOS", "RL_AGENT_ALGOS", "LoadConfig", "PPOAgentConfig", "PPOTrainConfig", "RLAgent", "SACAgentConfig",
     "SACTrainConfig", "ScenarioModelAgent", "load_rl_agent", "load_rl_config", "make_ppo", "make_sac",
     "make_sac_sde", "make_training_env", "model_filename", "resolve_model_file", "train", "train_command",
+    "training_env",
 ]

@@ -26,6 +26,7 @@ from agents.evaluation.experiment import (
     select_agents,
     select_scenarios,
     with_overrides,
+    with_training_envs,
 )
 from agents.evaluation.interrupts import EXIT_INTERRUPTED, stop_on_signals
 from av_mpc_env import SCENARIO_NAMES
@@ -192,9 +193,11 @@ def resume_command(argv: list[str], out: Path) -> str:
 
 
 def resolve_experiment(args: argparse.Namespace) -> Experiment:
+    """The experiment the flags ask for, its RL agents on their training envs."""
     exp = load_experiment(args.experiment)
-    return with_overrides(exp, args.scenario, args.agent, args.episodes, args.seed, args.randomized,
-                          getattr(args, "reference", None))
+    exp = with_overrides(exp, args.scenario, args.agent, args.episodes, args.seed, args.randomized,
+                         getattr(args, "reference", None))
+    return with_training_envs(exp)
 
 
 def resolved_configs(exp: Experiment, run: tuple[str, ...] | None = None,

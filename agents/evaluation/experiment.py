@@ -31,6 +31,11 @@ them and, per group, the mean over the training seeds with a t interval across t
 (:func:`agents.evaluation.report.training_seed_summary`). ``group`` can also be set by hand,
 e.g. to pool ``rl:PATH`` models of one algorithm.
 
+**RL agents run on their training env.** An RL model was trained on an env config (the
+overrides in its sidecar, e.g. ``action.mode: velocity``); the evaluation applies them as the
+entry's ``env`` (:func:`with_training_envs`) and refuses an experiment that sets one of them
+to another value.
+
 The command line can replace scenarios, agents, episodes and seed (``av-mpc evaluate --help``);
 a run whose scenarios or agents were replaced is renamed after what it runs
 (:func:`with_overrides`).
@@ -49,7 +54,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from av_mpc_env.config import ConfigError, from_dict, load_yaml, spec
+from av_mpc_env.config import ConfigError, deep_merge, from_dict, load_yaml, spec
 from av_mpc_env.registry import ScenarioEntry, register_scenario, resolve_scenario, scenario_entry, scenario_names
 from av_mpc_env.resources import config_path, yaml_stems
 
@@ -335,6 +340,80 @@ def with_overrides(
                           ("reference", "--reference"), ("randomized", "--randomized")):
             message = message.replace(f"command line.{key}", flag)
         raise ConfigError(message) from None
+
+
+def with_training_envs(exp: Experiment) -> Experiment:
+    """The experiment with each RL agent's training env in its entry's ``env``.
+
+    Why: a model acts on the spaces, and the meaning of the actions, of the env it was trained
+    on; one trained with ``action.mode: velocity`` run on the default env (acceleration, the
+    same ``Box``) is another controller, without an error. So an RL agent's episodes run on the
+    env overrides of its training (:func:`agents.baselines.rl.training_env`: ``rl:PATH``'s
+    sidecar, the config's ``env`` for ``ppo``, ``sac``, ...), applied as an entry's ``env`` is
+    and saved with it in experiment.yaml. A key of them that the experiment sets to another
+    value (its ``env``, ``scenario_overrides``, the entry's ``env``, a sweep axis in the cells
+    the agent runs) is refused, naming both: the run would not be the model's env, or not the
+    experiment's. Agents without a training env are left as they are.
+    """
+    from agents.baselines.rl import training_env  # noqa: PLC0415 (agents import this module)
+
+    agents = []
+    for entry in exp.agents:
+        trained, source = training_env(entry.agent, entry.config)
+        if trained:
+            _check_training_env(exp, entry, trained, source)
+            entry = replace(entry, env=deep_merge(entry.env, trained))
+        agents.append(entry)
+    return exp if tuple(agents) == exp.agents else replace(exp, agents=tuple(agents))
+
+
+def _check_training_env(exp: Experiment, entry: AgentSpec, trained: dict[str, Any], source: str) -> None:
+    """ConfigError if the experiment sets a key of the agent's training env ``trained`` (read
+    from ``source``) to another value, on a scenario the agent runs on."""
+    from agents.evaluation import sweep  # noqa: PLC0415
+
+    model = dict(_leaves(trained))
+    for s in (s for s in exp.scenarios if entry.runs_on(s)):
+        given = (("the experiment's env", exp.env), (f"scenario_overrides.{s}", exp.scenario_overrides.get(s, {})),
+                 (f"the env of agent {entry.name}", entry.env))
+        for where, overrides in given:
+            for path, value in _leaves(overrides):
+                for key in _overlapping(path, model):
+                    if path != key or value != model[key]:
+                        raise _training_env_conflict(entry, s, key, model[key], source, f"{where} sets {path} = {value!r}",
+                                                     f"remove {path} from {where}")
+        for axis in (a for a in sweep.axes_for(exp, s) if a.target == "env"):
+            values = entry.cells.get(axis.key, axis.values)  # the cells this agent runs
+            for key in _overlapping(axis.path, model):
+                if axis.path != key or any(v != model[key] for v in values):
+                    raise _training_env_conflict(
+                        entry, s, key, model[key], source, f"the sweep runs {axis.key} at {list(values)}",
+                        f"run the agent only in the cells of its value (cells: {{{axis.key}: [{model[key]!r}]}})"
+                        if axis.path == key and model[key] in axis.values else "leave the agent out of this sweep",
+                    )
+
+
+def _leaves(tree: dict[str, Any], prefix: str = "") -> list[tuple[str, Any]]:
+    """(dotted path, value) of every non-mapping value of ``tree`` (a list is one value, as the
+    env's overrides replace lists whole)."""
+    out: list[tuple[str, Any]] = []
+    for key, value in tree.items():
+        path = f"{prefix}{key}"
+        out += _leaves(value, f"{path}.") if isinstance(value, dict) else [(path, value)]
+    return out
+
+
+def _overlapping(path: str, keys: dict[str, Any]) -> list[str]:
+    """The keys of ``keys`` that ``path`` sets or lies in (``vehicles`` and ``vehicles.0.x_m``)."""
+    return [k for k in keys if k == path or path.startswith(f"{k}.") or k.startswith(f"{path}.")]
+
+
+def _training_env_conflict(entry: AgentSpec, scenario: str, key: str, value: Any, source: str, given: str,
+                           fix: str) -> ConfigError:
+    return ConfigError(
+        f"agent {entry.name} on {scenario}: its model was trained with {key} = {value!r} ({source}), but {given}; "
+        f"an RL agent runs on the env it was trained on: {fix}, or evaluate a model trained on the env you want"
+    )
 
 
 def select_agents(exp: Experiment, names: list[str] | None) -> tuple[str, ...]:
