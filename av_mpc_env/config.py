@@ -109,6 +109,18 @@ def from_dict(cls: type[T], data: Any, where: str = "config") -> T:
     return obj
 
 
+def check_field(cls: type, name: str, value: Any, path: str) -> Any:
+    """``value`` for the field ``name`` of the config class ``cls``, converted and range-checked
+    as :func:`from_dict` does; errors name ``path`` (e.g. the command-line flag or the Python
+    argument that gave the value, where ``from_dict`` would say ``<where>.<name>``)."""
+    hints, fields = _schema(cls)
+    if name not in fields:
+        raise KeyError(f"{cls.__name__} has no config field {name!r}")
+    out = _convert(hints[name], _over_section_default(fields[name], value), path)
+    _check_range(fields[name], out, path)
+    return out
+
+
 def _over_section_default(f: dataclasses.Field, value: Any) -> Any:
     """A partial mapping for a section whose default differs from its class's defaults (e.g.
     a scripted vehicle's ``actuator``, ``ideal``) fills in from the section's default, not the

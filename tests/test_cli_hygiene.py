@@ -65,6 +65,18 @@ def test_a_run_that_cannot_do_what_it_says_stops_before_its_folder(tmp_path, cap
     assert not out.exists()
 
 
+@pytest.mark.parametrize(("flags", "message"), [
+    (["--agent", "idm", "--agent", "idm"], "--agent: labels must be unique, got ['idm', 'idm']"),
+    (["--scenario", "cut-in", "--scenario", "cut-in"], "--scenario: scenario names must be unique"),
+    (["--agent", "idm", "--reference", "pd"], "--reference: 'pd' is not an agent of the run; agents: idm"),
+    (["--agent", ".."], "--agent: label '..' cannot name a folder"),
+])
+def test_replacements_are_named_by_their_flags(tmp_path, capsys, flags, message) -> None:
+    """The command line's errors name its flags (the Python API names its arguments instead)."""
+    assert main(["evaluate", *flags, "--quiet", "--out", str(tmp_path / "run")]) == 2
+    assert capsys.readouterr().err.startswith(f"av-mpc evaluate: error: {message}")
+
+
 def test_a_damaged_results_file_is_one_line_naming_it(tmp_path, capsys) -> None:
     out = tmp_path / "run"
     args = ["evaluate", "--scenario", "cut-in", "--agent", "idm", "--episodes", "1", "--quiet", "--no-figures", "--out", str(out)]

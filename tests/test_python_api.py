@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import csv
 
+import pytest
+
 from agents.evaluation.api import run_experiment
 from agents.evaluation.cli import main
+from av_mpc_env.config import ConfigError
 
 
 def test_run_experiment_matches_the_cli(tmp_path) -> None:
@@ -21,3 +24,20 @@ def test_run_experiment_matches_the_cli(tmp_path) -> None:
     for row, (_, rec) in zip(rows, df.iterrows()):
         assert float(row["min_front_gap_m"]) == rec["min_front_gap_m"]
         assert float(row["rms_jerk"]) == rec["rms_jerk"]
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"scenarios": ["stop-line"], "agents": []}, "agents: an empty list would run no agents"),
+    ({"scenarios": [], "agents": ["idm"]}, "scenarios: an empty list would run no scenarios"),
+    ({"agents": ["idm"], "episodes": 0}, "episodes: 0 is out of range; allowed range [1, 100000]"),
+    ({"agents": ["idm"], "seed": -1}, "seed: -1 is out of range"),
+    ({"agents": ["idm"], "randomized": "yes"}, "randomized: expected true or false, got 'yes'"),
+    ({"agents": ["idm", "idm"]}, "agents: labels must be unique"),
+    ({"scenarios": ["cut-in", "cut-in"], "agents": ["idm"]}, "scenarios: scenario names must be unique"),
+])
+def test_run_experiment_refuses_bad_arguments_naming_them(kwargs, message) -> None:
+    """An empty list ran the experiment's own agents or scenarios without a word; errors named
+    the CLI flags (--episodes) that a Python caller did not use."""
+    with pytest.raises(ConfigError) as exc:
+        run_experiment(**kwargs)
+    assert str(exc.value).startswith(message), exc.value

@@ -15,6 +15,7 @@ from typing import Any
 
 from agents.evaluation.experiment import (
     DEFAULT_EXPERIMENT,
+    ArgumentNames,
     Experiment,
     load_experiment,
     with_overrides,
@@ -22,6 +23,10 @@ from agents.evaluation.experiment import (
 )
 from agents.evaluation.runner import COLUMNS, check_agents, run_tasks, tasks_of
 from agents.evaluation.sweep import validate_tasks
+
+#: Errors about the replacements name these arguments, not the CLI flags that set the same keys.
+ARGUMENTS = ArgumentNames(scenarios="scenarios", agents="agents", episodes="episodes", seed="seed",
+                          randomized="randomized", reference="reference")
 
 
 def run_experiment(
@@ -40,7 +45,7 @@ def run_experiment(
     ``pandas.DataFrame``, one row per episode in task order (the ``episodes.csv`` columns).
 
     The keyword arguments replace the experiment's values as the CLI flags do (``scenarios``
-    take names or YAML paths). RL agents run on the env their models were trained on
+    take names or YAML paths; None keeps the experiment's, an empty list is refused). RL agents run on the env their models were trained on
     (:func:`~agents.evaluation.experiment.with_training_envs`), as with the CLI. ``traces=True`` keeps every episode's per-step trace in
     ``df.attrs["traces"][(scenario, agent, seed, cell)]`` (``cell`` is ``""`` without a sweep; dicts of numpy arrays, :data:`~av_mpc_env.TRACE_FIELDS`).
     An episode that raises, raises here.
@@ -53,7 +58,7 @@ def run_experiment(
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers: {workers!r} is out of range; allowed: an integer >= 1")
     exp = experiment if isinstance(experiment, Experiment) else load_experiment(experiment)
-    exp = with_training_envs(with_overrides(exp, scenarios, agents, episodes, seed, randomized))
+    exp = with_training_envs(with_overrides(exp, scenarios, agents, episodes, seed, randomized, names=ARGUMENTS))
     tasks = tasks_of(exp, all_traces=traces)
     validate_tasks(tasks)  # a bad sweep cell is a ConfigError before any episode
     check_agents(tasks)  # so is an RL model that does not load or does not fit its env

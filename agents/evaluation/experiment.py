@@ -54,7 +54,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from av_mpc_env.config import ConfigError, deep_merge, from_dict, load_yaml, spec
+from av_mpc_env.config import ConfigError, check_field, deep_merge, from_dict, load_yaml, spec
 from av_mpc_env.registry import ScenarioEntry, register_scenario, resolve_scenario, scenario_entry, scenario_names
 from av_mpc_env.resources import config_path, yaml_stems
 
@@ -158,30 +158,12 @@ class Experiment:
                 register_scenario(path, name)
             except ConfigError as exc:
                 raise ConfigError(f"{where}.scenario_files.{name}: {exc}") from None
-        for s in self.scenarios:
-            try:
-                scenario_entry(s)
-            except ConfigError as exc:
-                raise ConfigError(f"{where}.scenarios: {exc}") from None
-        if len(set(self.scenarios)) != len(self.scenarios):
-            raise ConfigError(f"{where}.scenarios: scenario names must be unique, got {list(self.scenarios)}")
+        _check_scenarios(self.scenarios, f"{where}.scenarios")
         labels = [a.name for a in self.agents]
-        if len(set(labels)) != len(labels):
-            raise ConfigError(f"{where}.agents: labels must be unique, got {labels}")
+        _check_labels(labels, f"{where}.agents")
         clash = sorted(set(self.groups) & set(labels))
         if clash:
             raise ConfigError(f"{where}.agents: group {clash[0]!r} is also an agent label; rename one")
-        files: dict[str, str] = {}
-        for label in labels:  # config/agent-<label>.yaml and traces/<scenario>/<label>/
-            if safe_name(label).strip(".") == "":
-                raise ConfigError(f"{where}.agents: label {label!r} cannot name a folder (traces/<scenario>/<label>/); "
-                                  "use letters or digits")
-            other = files.setdefault(safe_name(label), label)
-            if other != label:
-                raise ConfigError(
-                    f"{where}.agents: labels {other!r} and {label!r} map to the same file name "
-                    f"{safe_name(label)!r} (characters other than A-Z a-z 0-9 . _ - become _); rename one"
-                )
         known = scenario_names()
         for s in self.scenario_overrides:
             if s not in known:
@@ -192,8 +174,8 @@ class Experiment:
                     raise ConfigError(
                         f"{where}.agents.{a.name}.scenarios: unknown scenario {s!r}; available: {', '.join(known)}"
                     )
-        if self.reference is not None and self.agents and self.reference not in labels:
-            raise ConfigError(f"{where}.reference: {self.reference!r} is not an agent of the run; agents: {', '.join(labels)}")
+        if self.agents:
+            _check_reference(self.reference, labels, f"{where}.reference")
         from agents.evaluation import sweep  # noqa: PLC0415
 
         for s in self.scenario_sweeps:
@@ -238,6 +220,41 @@ class Experiment:
         from av_mpc_env.config import deep_merge  # noqa: PLC0415
 
         return deep_merge(self.env, self.scenario_overrides.get(scenario, {}))
+
+
+def _check_scenarios(scenarios: tuple[str, ...], where: str) -> None:
+    """Registered scenario names, each once (a results row is keyed by its scenario)."""
+    for s in scenarios:
+        try:
+            scenario_entry(s)
+        except ConfigError as exc:
+            raise ConfigError(f"{where}: {exc}") from None
+    if len(set(scenarios)) != len(scenarios):
+        raise ConfigError(f"{where}: scenario names must be unique, got {list(scenarios)}")
+
+
+def _check_labels(labels: list[str], where: str) -> None:
+    """Agent labels, each once and each its own file name: a label names its results rows,
+    config/agent-<label>.yaml and traces/<scenario>/<label>/."""
+    if len(set(labels)) != len(labels):
+        raise ConfigError(f"{where}: labels must be unique, got {labels}")
+    files: dict[str, str] = {}
+    for label in labels:
+        if safe_name(label).strip(".") == "":
+            raise ConfigError(f"{where}: label {label!r} cannot name a folder (traces/<scenario>/<label>/); "
+                              "use letters or digits")
+        other = files.setdefault(safe_name(label), label)
+        if other != label:
+            raise ConfigError(
+                f"{where}: labels {other!r} and {label!r} map to the same file name "
+                f"{safe_name(label)!r} (characters other than A-Z a-z 0-9 . _ - become _); rename one"
+            )
+
+
+def _check_reference(reference: str | None, labels: list[str], where: str) -> None:
+    """The reference of the paired comparisons is an agent of the run (None: the first)."""
+    if reference is not None and reference not in labels:
+        raise ConfigError(f"{where}: {reference!r} is not an agent of the run; agents: {', '.join(labels)}")
 
 
 def seed_matters(cfg: Any) -> bool:
@@ -293,6 +310,20 @@ def _scenario_refs(refs: list[Any], base_dir: Path | None, where: str) -> tuple[
     return names, files
 
 
+@dataclass(frozen=True)
+class ArgumentNames:
+    """What :func:`with_overrides` calls each replacement in its error messages: the flags of
+    ``av-mpc evaluate`` by default, a caller's own argument names otherwise (the Python API's
+    ``episodes=0`` is not the flag ``--episodes``)."""
+
+    scenarios: str = "--scenario"
+    agents: str = "--agent"
+    episodes: str = "--episodes"
+    seed: str = "--seed"
+    randomized: str = "--randomized"
+    reference: str = "--reference"
+
+
 def with_overrides(
     exp: Experiment,
     scenarios: list[str] | None = None,
@@ -301,6 +332,7 @@ def with_overrides(
     seed: int | None = None,
     randomized: bool | None = None,
     reference: str | None = None,
+    names: ArgumentNames = ArgumentNames(),
 ) -> Experiment:
     """The experiment with command-line replacements (validated again).
 
@@ -308,38 +340,36 @@ def with_overrides(
     ``<scenarios>_<agents>`` (the default results folder is named after it) and its
     description says what runs and which experiment it came from, since the original text
     describes columns that may no longer be there. A ``reference`` not among the new agents
-    falls back to the first agent.
+    falls back to the first agent. None keeps the experiment's value; an empty list is
+    refused (it would run nothing, or silently the experiment's own list).
+
+    :param names: what the replacements are called in error messages (default: the CLI flags).
     """
+    for key, values in (("scenarios", scenarios), ("agents", agents)):
+        if values is not None and not values:
+            raise ConfigError(f"{getattr(names, key)}: an empty list would run no {key}; give at least one, "
+                              f"or leave it out for the experiment's own")
     data: dict[str, Any] = {}
     if scenarios:
-        names, files = _scenario_refs(list(scenarios), None, "--scenario")
-        data["scenarios"] = tuple(names)
+        refs, files = _scenario_refs(list(scenarios), None, names.scenarios)
+        _check_scenarios(tuple(refs), names.scenarios)
+        data["scenarios"] = tuple(refs)
         data["scenario_files"] = {**exp.scenario_files, **files}
     if agents:
         data["agents"] = tuple(AgentSpec(agent=a) for a in agents)
-    if episodes is not None:
-        data["episodes"] = episodes
-    if seed is not None:
-        data["seed"] = seed
-    if randomized is not None:
-        data["randomized"] = randomized
+        _check_labels([a.name for a in data["agents"]], names.agents)
+    for key, value in (("episodes", episodes), ("seed", seed), ("randomized", randomized), ("reference", reference)):
+        if value is not None:  # the ranges and types of the experiment YAML's keys, named as the caller's
+            data[key] = check_field(Experiment, key, value, getattr(names, key))
     if reference is not None:
-        data["reference"] = reference
+        _check_reference(reference, [a.name for a in data.get("agents", exp.agents)], names.reference)
     elif agents and exp.reference not in agents:
         data["reference"] = None
     if scenarios or agents:  # another experiment: named and described after what runs
         preview = replace(exp, **data)
         data["name"], data["description"] = _run_name(preview), _run_description(preview, exp.name)
-    # through from_dict: the flags get the ranges and checks of the experiment YAML's keys
     fields = {f.name: getattr(exp, f.name) for f in dataclasses.fields(exp)}
-    try:
-        return from_dict(Experiment, {**fields, **data}, where="command line")
-    except ConfigError as exc:
-        message = str(exc)
-        for key, flag in (("episodes", "--episodes"), ("seed", "--seed"), ("scenarios", "--scenario"), ("agents", "--agent"),
-                          ("reference", "--reference"), ("randomized", "--randomized")):
-            message = message.replace(f"command line.{key}", flag)
-        raise ConfigError(message) from None
+    return from_dict(Experiment, {**fields, **data}, where="experiment")
 
 
 def with_training_envs(exp: Experiment) -> Experiment:
