@@ -20,7 +20,9 @@ from pathlib import Path
 import pytest
 
 from agents.evaluation.cli import main
-from agents.evaluation.runner import COLUMNS, TIMING_COLUMNS
+from agents.evaluation.experiment import AgentSpec
+from agents.evaluation.interrupts import Interrupted, interrupted_by
+from agents.evaluation.runner import COLUMNS, TIMING_COLUMNS, EpisodeTask, _handle
 
 ROOT = Path(__file__).resolve().parents[1]
 #: Short idm episodes (4 s of leader-braking): many rows per second, a run long enough to stop.
@@ -186,3 +188,94 @@ def test_workers_die_with_their_parent(tmp_path: Path) -> None:
             return  # only a zombie left (gone, awaiting its reaper)
         time.sleep(0.1)
     raise AssertionError(f"worker {worker} outlived its parent by 10 s")
+
+
+# ---------------------------------------------------------------------------- interrupt or episode error
+class _Cancelled(Exception):
+    """Stands for an executor's "task cancelled" exception (Ray's TaskCancelledError)."""
+
+
+class _Wrapped(Exception):
+    """Stands for an executor's wrapper of a worker's exception (Ray's RayTaskError: ``.cause``)."""
+
+    def __init__(self, cause: BaseException) -> None:
+        super().__init__(f"worker failed: {cause!r}")
+        self.cause = cause
+
+
+def _raised_from(exc: BaseException, cause: BaseException) -> BaseException:
+    try:
+        raise exc from cause
+    except BaseException as err:  # noqa: BLE001 - the exception itself is the result
+        return err
+
+
+def _raised_while_handling(exc: BaseException, handled: BaseException) -> BaseException:
+    try:
+        try:
+            raise handled
+        except BaseException:  # noqa: BLE001 - handled becomes the __context__ of exc
+            raise exc  # noqa: B904 - the implicit chaining is the point
+    except BaseException as err:  # noqa: BLE001 - the exception itself is the result
+        return err
+
+
+def _cycle() -> BaseException:
+    a, b = ValueError("a"), ValueError("b")
+    a.__context__, b.__context__ = b, a
+    return a
+
+
+@pytest.mark.parametrize(
+    "make, interrupted",
+    [
+        (lambda: KeyboardInterrupt(), True),
+        (lambda: Interrupted("SIGTERM"), True),
+        (lambda: _raised_from(RuntimeError("solver stopped"), KeyboardInterrupt()), True),
+        (lambda: _raised_while_handling(OSError("env.close failed"), KeyboardInterrupt()), True),
+        (lambda: _Wrapped(KeyboardInterrupt()), True),
+        (lambda: _Cancelled(), True),  # with the executor's interrupt types, below
+        (lambda: _Wrapped(_Cancelled()), True),
+        (lambda: ValueError("bad config"), False),
+        (lambda: _raised_from(RuntimeError("solver failed"), ZeroDivisionError()), False),
+        (lambda: _raised_while_handling(OSError("disk full"), ValueError()), False),
+        (lambda: _Wrapped(ValueError("episode bug")), False),
+        (_cycle, False),
+    ],
+)
+def test_a_failure_is_an_interrupt_only_with_an_interrupt_in_its_chain(make, interrupted: bool) -> None:
+    assert interrupted_by(make(), (_Cancelled,)) is interrupted
+
+
+def test_without_the_executors_types_a_cancellation_is_an_episode_error() -> None:
+    assert not interrupted_by(_Cancelled())
+    assert interrupted_by(_Wrapped(KeyboardInterrupt()))
+
+
+TASK = EpisodeTask("leader-braking", 0, AgentSpec("idm"))
+
+
+def test_an_interrupted_episode_interrupts_the_run_and_is_no_episode_error() -> None:
+    """Every executor reports failures through _handle: a worker's interrupt that the driver sees
+    before its own Ctrl-C stops the run (Interrupted, exit 130) and records nothing."""
+    recorded: list[BaseException] = []
+
+    def on_error(task: EpisodeTask, exc: BaseException) -> None:
+        recorded.append(exc)
+
+    cancelled = _Wrapped(_Cancelled())
+    with pytest.raises(Interrupted) as raised:
+        _handle(TASK, cancelled, on_error, (_Cancelled,))
+    assert raised.value.__cause__ is cancelled  # the worker's failure stays visible in the traceback
+    with pytest.raises(Interrupted):
+        _handle(TASK, _raised_from(RuntimeError("stopped"), KeyboardInterrupt()), on_error)
+    assert recorded == []
+
+
+def test_an_episode_error_is_still_recorded_and_the_run_goes_on() -> None:
+    recorded: list[tuple[EpisodeTask, BaseException]] = []
+    error = _Wrapped(ValueError("episode bug"))
+    _handle(TASK, error, lambda task, exc: recorded.append((task, exc)), (_Cancelled,))
+    assert recorded == [(TASK, error)]
+    with pytest.raises(_Wrapped):  # no on_error: re-raised as it is
+        _handle(TASK, error, None, (_Cancelled,))

@@ -22,8 +22,10 @@ from pathlib import Path
 import pytest
 
 from agents.evaluation.cli import main
+from agents.evaluation.experiment import AgentSpec
+from agents.evaluation.interrupts import Interrupted
 from agents.evaluation.results import safe_name
-from agents.evaluation.runner import TIMING_COLUMNS
+from agents.evaluation.runner import TIMING_COLUMNS, EpisodeTask
 
 ray = pytest.importorskip("ray")
 
@@ -157,6 +159,43 @@ def test_losing_a_worker_node_mid_run_still_records_every_row_once(cluster, tmp_
     rows = _rows(out)
     assert len({(r["agent"], r["seed"]) for r in rows}) == len(rows) == 10
     assert _deterministic(rows) == _deterministic(_rows(tmp_path / "seq"))
+
+
+def test_a_task_interrupted_in_its_worker_interrupts_the_run_an_episode_error_does_not(cluster) -> None:
+    """What the driver gets back for a task whose worker was interrupted (a KeyboardInterrupt
+    there, as a Ctrl-C reaching the worker raises, or a cancel) stops the run as the driver's own
+    Ctrl-C does, with nothing recorded: whichever the driver sees first, the run ends
+    interrupted (exit 130). An exception of the episode itself is still an episode error."""
+    from agents.evaluation import ray_executor
+
+    def interrupted() -> None:
+        raise KeyboardInterrupt
+
+    def broken() -> None:
+        raise ValueError("episode bug")
+
+    def slow() -> None:
+        time.sleep(60)
+
+    task = EpisodeTask("leader-braking", 0, AgentSpec("idm"))
+    recorded: list[BaseException] = []
+
+    def on_error(t: EpisodeTask, exc: BaseException) -> None:
+        recorded.append(exc)
+
+    ray.init(address=cluster.address, log_to_driver=False)
+    try:
+        once = {"max_retries": 0, "retry_exceptions": False}
+        cancelled = ray.remote(slow).options(**once).remote()
+        ray.cancel(cancelled, force=True)
+        for ref in (ray.remote(interrupted).options(**once).remote(), cancelled):
+            with pytest.raises(Interrupted):
+                ray_executor._result(ray, ref, task, on_error)
+        assert recorded == []
+        assert ray_executor._result(ray, ray.remote(broken).options(**once).remote(), task, on_error) is None
+        assert len(recorded) == 1 and isinstance(recorded[0], ValueError)  # RayTaskError(ValueError)
+    finally:
+        ray.shutdown()
 
 
 @pytest.mark.parametrize(

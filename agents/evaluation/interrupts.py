@@ -5,6 +5,11 @@
   so the executor cancels queued episodes, stops its workers and the CLI keeps every finished
   row; a second signal while that happens ends the process at once (``os._exit(130)``) after
   killing the worker processes it knows of.
+* :func:`interrupted_by`: whether a failed episode failed *because* it was interrupted (a
+  ``KeyboardInterrupt`` in a worker, reported back wrapped, or caught and re-raised as another
+  exception by library code). The executors treat such a failure as an interrupt of the run,
+  never as an episode error: recorded, it would be a bogus ``errors.jsonl`` entry and the run
+  would go on as if nothing had happened - the Ctrl-C lost.
 * :func:`worker_init` (the process-pool initializer): a worker ignores SIGINT (Ctrl-C in a
   terminal reaches the whole process group; the parent decides how to stop) and starts
   :func:`watch_parent`, a daemon thread that ends the worker within ``PARENT_POLL_S`` once its
@@ -34,6 +39,29 @@ class Interrupted(KeyboardInterrupt):
     def __init__(self, signal_name: str = "SIGINT") -> None:
         super().__init__(signal_name)
         self.signal_name = signal_name
+
+
+def interrupted_by(exc: BaseException, interrupt_types: tuple[type[BaseException], ...] = ()) -> bool:
+    """Whether ``exc`` comes from an interrupt rather than from the episode itself.
+
+    True if ``exc`` or an exception it was raised from or while handling (``__cause__``,
+    ``__context__``, or the ``cause`` attribute a wrapper such as Ray's ``RayTaskError`` keeps)
+    is a ``KeyboardInterrupt`` or one of ``interrupt_types`` (how an executor reports an
+    interrupted or cancelled task, e.g. Ray's ``TaskCancelledError``). An episode's own error
+    (a ``ValueError`` of a bad config, a solver failure) has none of them in its chain.
+    """
+    seen: set[int] = set()
+    todo: list[BaseException] = [exc]
+    while todo:
+        err = todo.pop()
+        if id(err) in seen:  # chains can be cycles
+            continue
+        seen.add(id(err))
+        if isinstance(err, (KeyboardInterrupt, *interrupt_types)):
+            return True
+        linked = (err.__cause__, err.__context__, getattr(err, "cause", None))
+        todo += [e for e in linked if isinstance(e, BaseException)]
+    return False
 
 
 def kill_children() -> None:

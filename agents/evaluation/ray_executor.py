@@ -44,7 +44,11 @@ Scheduling
 Stopping
     On an exception in the driver (``KeyboardInterrupt`` included) every in-flight task is
     cancelled (``force=True``: its worker process is killed) and the private Ray is stopped;
-    the connection to a user's cluster is closed, the cluster keeps running.
+    the connection to a user's cluster is closed, the cluster keeps running. A task that comes
+    back interrupted or cancelled (:func:`interrupt_types`) stops the run the same way, as an
+    interrupt (``KeyboardInterrupt``), never as an episode error: whichever the driver sees
+    first, the worker's failure or its own Ctrl-C, the run ends interrupted, with no error entry
+    for the episodes it stopped, and ``--resume`` completes it.
 """
 
 from __future__ import annotations
@@ -377,6 +381,17 @@ class _Pool:
 
 
 # ---------------------------------------------------------------------------- running
+def interrupt_types(ray) -> tuple[type[BaseException], ...]:
+    """How Ray reports an interrupted task: ``TaskCancelledError``.
+
+    A ``KeyboardInterrupt`` in a worker (a SIGINT that reached it, ``ray.cancel``) comes back
+    to the driver as ``RayTaskError(TaskCancelledError)``, a forced cancel as
+    ``TaskCancelledError``; both are instances of it. :func:`~agents.evaluation.runner._handle`
+    treats them as an interrupt of the run, not as episode errors.
+    """
+    return (ray.exceptions.TaskCancelledError,)
+
+
 def run_ray(
     tasks: Sequence[EpisodeTask],
     workers: int | None = None,
@@ -394,6 +409,21 @@ def run_ray(
         yield from _schedule(ray, list(tasks), workers, on_error, options)
     finally:
         session.close(ray)
+
+
+def _result(ray, ref, task: EpisodeTask,
+            on_error: Callable[[EpisodeTask, BaseException], None] | None) -> EpisodeResult | None:
+    """The finished task's result; None if the episode failed (reported to ``on_error``).
+
+    A task that came back interrupted or cancelled raises
+    :class:`~agents.evaluation.interrupts.Interrupted` instead (see
+    :func:`~agents.evaluation.runner._handle`).
+    """
+    try:
+        return ray.get(ref)
+    except Exception as exc:  # noqa: BLE001 - reported, the run goes on (unless interrupted)
+        _handle(task, exc, on_error, interrupt_types(ray))
+        return None
 
 
 def _schedule(ray, tasks, workers, on_error, options: RayOptions) -> Iterator[EpisodeResult]:
@@ -414,12 +444,8 @@ def _schedule(ray, tasks, workers, on_error, options: RayOptions) -> Iterator[Ep
             done, _ = ray.wait(list(pending), num_returns=1, timeout=WAIT_S)
             for ref in done:
                 task = pending.pop(ref)
-                try:
-                    result = ray.get(ref)
-                except Exception as exc:  # noqa: BLE001 - reported, the run goes on
-                    _handle(task, exc, on_error)
-                    continue
-                if task.key in seen:  # never twice, whatever Ray re-executes
+                result = _result(ray, ref, task, on_error)
+                if result is None or task.key in seen:  # failed; or never twice, whatever Ray re-executes
                     continue
                 seen.add(task.key)
                 yield replace(result, task=task)

@@ -26,7 +26,7 @@ import av_mpc_env
 from agents.base import Agent, AgentStats, load_agent_config, make_agent
 from agents.evaluation import sweep
 from agents.evaluation.experiment import AgentSpec, Experiment
-from agents.evaluation.interrupts import single_threaded, worker_init
+from agents.evaluation.interrupts import Interrupted, interrupted_by, single_threaded, worker_init
 from av_mpc_env.config import deep_merge, to_dict
 from av_mpc_env.registry import ScenarioEntry, ensure_registered
 
@@ -267,7 +267,23 @@ def run_tasks(
         yield from run_ray(tasks, workers, on_error, ray_options)
 
 
-def _handle(task: EpisodeTask, exc: BaseException, on_error) -> None:
+def _handle(
+    task: EpisodeTask,
+    exc: BaseException,
+    on_error: Callable[[EpisodeTask, BaseException], None] | None,
+    interrupt_types: tuple[type[BaseException], ...] = (),
+) -> None:
+    """Report a failed episode to ``on_error`` (None: re-raise it) - unless it was interrupted.
+
+    Every executor sends its failures here, so that an interrupt always wins over the failures
+    it causes: an episode that failed because it was interrupted (:func:`interrupted_by`; e.g. a
+    Ray worker's task cancelled by a Ctrl-C that reached it, seen by the driver before its own
+    ``KeyboardInterrupt``) stops the run as the driver's Ctrl-C does (:class:`Interrupted`, exit
+    status 130 in the CLI), with no error entry for it: it did not fail, and ``--resume`` runs
+    it again. ``interrupt_types``: how the executor reports an interrupted task.
+    """
+    if interrupted_by(exc, interrupt_types):
+        raise Interrupted() from exc
     if on_error is None:
         raise exc
     on_error(task, exc)
