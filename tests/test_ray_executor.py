@@ -252,8 +252,17 @@ def _alive(pids: set[int]) -> set[int]:
     return alive
 
 
+#: Longest wait for a local Ray run's first row [s]: ~50 s on this 2-core machine beside another test run,
+#: 100-230 s with two busy loops as well (a fixed 90 s made the Ctrl-C test fail under load).
+FIRST_ROW_S = 600.0
+
+
 def _start_local_ray_run(tmp_path: Path, episodes: int) -> tuple[subprocess.Popen, Path, list[str]]:
-    """``av-mpc evaluate --executor ray --workers 2`` in its own session, once a row is in."""
+    """``av-mpc evaluate --executor ray --workers 2`` in its own session, once a row is in.
+
+    If no row comes (the run died or took too long), the run and its Ray are killed before
+    the test fails: left running, they would load the machine for the tests after it.
+    """
     exp = _experiment(tmp_path / "local.yaml", ["idm"], episodes=episodes, duration_s=30.0, scenario="leader-braking")
     out = tmp_path / "run"
     args = ["evaluate", "--experiment", str(exp), *QUIET, "--out", str(out)]
@@ -261,11 +270,15 @@ def _start_local_ray_run(tmp_path: Path, episodes: int) -> tuple[subprocess.Pope
     env.pop("RAY_ADDRESS", None)
     proc = subprocess.Popen([sys.executable, "-m", "agents.evaluation.cli", *args, "--executor", "ray", "--workers", "2"],
                             env=env, cwd=tmp_path, start_new_session=True, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 90
-    while not ((out / "episodes.csv").exists() and len(_rows(out)) >= 1):
-        assert proc.poll() is None, proc.stderr.read()
-        assert time.monotonic() < deadline, "no row within 90 s"
-        time.sleep(0.1)
+    deadline = time.monotonic() + FIRST_ROW_S
+    try:
+        while not ((out / "episodes.csv").exists() and len(_rows(out)) >= 1):
+            assert proc.poll() is None, proc.stderr.read()
+            assert time.monotonic() < deadline, f"no row within {FIRST_ROW_S:.0f} s"
+            time.sleep(0.1)
+    except BaseException:
+        _kill(_descendants(proc.pid) | {proc.pid})
+        raise
     return proc, out, args
 
 
