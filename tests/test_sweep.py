@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import re
 from pathlib import Path
 
 import pytest
@@ -12,6 +13,7 @@ from agents.evaluation.cli import main
 from agents.evaluation.experiment import load_experiment
 from agents.evaluation.runner import TIMING_COLUMNS, run_episode, tasks_of
 from agents.evaluation.sweep import override_at
+from av_mpc_env.config import ConfigError
 
 TAU = "sweep.env.ego.actuator.tau_s"
 DECEL = "sweep.env.vehicles.0.timeline.0.accel_mps2"
@@ -167,3 +169,21 @@ def test_paired_differences_pair_the_same_seed_in_the_same_cell() -> None:
     rows = [row("ref", 0.25, 1.0), row("ref", 1.0, 5.0), row("other", 0.25, 2.0), row("other", 1.0, 9.0)]
     d = paired_differences(rows, "ref", metrics=("rms_jerk",))["cut-in"]["other"]["rms_jerk"]
     assert d["n"] == 2 and d["mean"] == pytest.approx((1.0 + 4.0) / 2)
+
+
+@pytest.mark.parametrize(("env", "how"), [
+    ({"ego": {"actuator": {"tau_s": 0.3}}}, "sets"),
+    ({"ego": {"actuator": {"dead_time_s": 0.1}}, "vehicles": [{"x_m": 30.0}]}, "sets"),  # a list replaces vehicles.0...
+    ({"randomization": [{"key": "ego.actuator.tau_s", "low": 0.2, "high": 0.4}]}, "draws (randomization)"),
+])
+def test_agent_env_setting_a_swept_key_is_refused(tmp_path: Path, capsys, env: dict, how: str) -> None:
+    """The agent's env is merged after the cell's: its value ran in every cell while the rows
+    said 0.25 / 1.0 (or, with the leader's x swept, the agent's vehicles list replaced it)."""
+    sweep = {"env.ego.actuator.tau_s": [0.25, 1.0], "env.vehicles.0.x_m": [25.0]}
+    path = _write(tmp_path, sweep, agents=["idm", {"agent": "idm", "label": "idm-own", "env": env}])
+    with pytest.raises(ConfigError, match=rf"agents\.idm-own\.env: {re.escape(how)} .*, which sweep key env\..* varies "
+                                          r"\(scenario leader-braking\).*Remove .* from the agent's env"):
+        load_experiment(path)
+    out = tmp_path / "run"
+    assert main(["evaluate", "--experiment", str(path), "--out", str(out), "--quiet"]) == 2
+    assert "\n" not in capsys.readouterr().err.strip() and not out.exists()

@@ -183,7 +183,7 @@ class Experiment:
                 raise ConfigError(f"{where}.scenario_sweeps: unknown scenario {s!r}; available: {', '.join(scenario_names())}")
         for s in self.scenarios:
             sweep.axes_for(self, s)  # malformed keys, empty lists
-        sweep.check_labels(self)
+        sweep.check_agents(self)
 
     @property
     def n_cells(self) -> dict[str, int]:

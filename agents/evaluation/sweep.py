@@ -28,6 +28,11 @@ Choices:
 * In a randomized run, a swept env key that the scenario's ``randomization`` also draws is
   fixed at the swept value in that cell: its range is dropped, the other ranges are still
   drawn per seed (so e.g. an out-of-range leader deceleration is not overwritten).
+* An agent's ``env:`` is merged after the cell's env, so it must not set a swept env key (nor,
+  in a randomized run, draw one in its ``randomization``): its value would run in every cell
+  under the cell's label. That is refused when the experiment loads, naming the agent and
+  the key (the agent asked for its value explicitly, so the cell does not silently win
+  either); ``cells:`` runs an agent at some of the swept values only.
 * An agent's ``cells:`` restricts it to the cells whose value of each listed key is in its
   list (a subset of the key's sweep values; a scenario without that axis runs all its cells):
   a costly agent can run a coarser grid. Its missing cells are empty in the tables and
@@ -211,9 +216,10 @@ def describe_cell(cell: Cell, scenario: str | None = None) -> str:
     return ", ".join(f"{a.key} = {v!r}" for a, v in cell) + where
 
 
-def check_labels(exp: Experiment) -> None:
+def check_agents(exp: Experiment) -> None:
     """``agent[<label>]`` must name an agent of the experiment; an agent's ``cells:`` must
-    name swept keys and values of the scenarios it runs on."""
+    name swept keys and values of the scenarios it runs on; its ``env:`` must not set a swept
+    env key (:func:`_check_agent_env`)."""
     labels = {a.name for a in exp.agents}
     for scenario in exp.scenarios:
         for axis in axes_for(exp, scenario):
@@ -223,6 +229,47 @@ def check_labels(exp: Experiment) -> None:
                 )
     for agent in exp.agents:
         _check_cells(exp, agent)
+        _check_agent_env(exp, agent)
+
+
+def _check_agent_env(exp: Experiment, agent: AgentSpec) -> None:
+    """Refuse an agent ``env:`` that sets a key a sweep varies on one of its scenarios.
+
+    The agent's env is merged after the cell's (it is that agent's own setting, e.g. the
+    velocity mode of the AM agents), so its value would run in every cell while the rows carry
+    the cell's value. The agent asked for its value explicitly, so neither may silently win.
+    In a randomized run the same holds for a ``randomization`` list in the agent's env that
+    draws the swept key again (the cell had dropped that range).
+    """
+    if not agent.env:
+        return
+    ranges = agent.env.get("randomization") if exp.randomized else None
+    drawn = {r.get("key") for r in ranges if isinstance(r, dict)} if isinstance(ranges, list) else set()
+    for scenario in (s for s in exp.scenarios if agent.runs_on(s)):
+        for axis in (a for a in axes_for(exp, scenario) if a.target == "env"):
+            how = ("sets" if _sets_path(agent.env, axis.path) else
+                   "draws (randomization)" if axis.path in drawn else None)
+            if how is not None:
+                raise ConfigError(
+                    f"agents.{agent.name}.env: {how} {axis.path}, which sweep key {axis.key} varies (scenario "
+                    f"{scenario}); the agent's env would run its own value in every cell under the cell's label. "
+                    f"Remove {axis.path} from the agent's env (the cells set it; to run the agent at some of "
+                    f"the values only, give it cells: {{{axis.key}: [...]}})"
+                )
+
+
+def _sets_path(overrides: dict[str, Any], path: str) -> bool:
+    """Whether deep-merging ``overrides`` replaces the value at the dotted ``path``: it sets
+    the key itself, or a list or value on the way (lists are replaced whole, so
+    ``vehicles: [...]`` replaces ``vehicles.0.x_m``)."""
+    node: Any = overrides
+    for part in path.split("."):
+        if not isinstance(node, dict):
+            return True
+        if part not in node:
+            return False
+        node = node[part]
+    return True
 
 
 def _check_cells(exp: Experiment, agent: AgentSpec) -> None:
