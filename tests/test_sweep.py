@@ -101,6 +101,13 @@ def test_rows_carry_the_cell_and_match_across_executors_and_resume(tmp_path: Pat
         ({"agent[nobody].x": [1]}, "no agent labelled 'nobody'"),
         ({"env.vehicles.4.x_m": [1.0]}, "vehicles.4: index out of range"),
         ({"tau_s": [0.5]}, "a sweep key is env.<path>, agent.<path> or agent[<label>].<path>"),
+        # two cells of one episode: equal as numbers (repr differs), or one key overwriting another
+        ({"env.ego.actuator.tau_s": [1, 0.5, 1.0]}, "sweep.env.ego.actuator.tau_s: 1 and 1.0 in [1, 0.5, 1.0] are "
+                                                    "the same value (one cell twice); give each value once"),
+        ({"env.ego.actuator": [{"tau_s": 0.5}], "env.ego.actuator.tau_s": [0.25, 1.0]},
+         "sweep.env.ego.actuator.tau_s: sets what sweep.env.ego.actuator also sets"),
+        ({"agent.time_headway_s": [1.0, 2.0], "agent[follower].time_headway_s": [1.5]},
+         "sweep.agent[follower].time_headway_s: sets what sweep.agent.time_headway_s also sets"),
     ],
 )
 def test_bad_sweep_is_one_line_before_any_episode(tmp_path: Path, capsys, sweep: dict, message: str) -> None:
@@ -109,6 +116,21 @@ def test_bad_sweep_is_one_line_before_any_episode(tmp_path: Path, capsys, sweep:
     err = capsys.readouterr().err.strip()
     assert message in err and "\n" not in err
     assert not out.exists()
+
+
+def test_a_key_in_sweep_and_in_scenario_sweeps_is_refused(tmp_path: Path, capsys) -> None:
+    """Both built cells, and every cell ran the scenario_sweeps value under the sweep's labels."""
+    path = _write(tmp_path, {"env.ego.actuator.tau_s": [0.25, 1.0]},
+                  scenario_sweeps={"leader-braking": {"env.ego.actuator.tau_s": [0.5]}})
+    with pytest.raises(ConfigError, match=r"scenario_sweeps\.leader-braking\.env\.ego\.actuator\.tau_s: also swept in "
+                                          r"sweep: \(\[0\.25, 1\.0\]\).*remove it from sweep:"):
+        load_experiment(path)
+    out = tmp_path / "run"
+    assert main(["evaluate", "--experiment", str(path), "--out", str(out), "--quiet"]) == 2
+    assert "\n" not in capsys.readouterr().err.strip() and not out.exists()
+    other = _write(tmp_path, {"env.ego.actuator.tau_s": [0.25, 1.0]},  # another key per scenario is fine
+                   scenario_sweeps={"leader-braking": {"env.ego.actuator.dead_time_s": [0.0, 0.1]}})
+    assert len(tasks_of(load_experiment(other))) == 2 * 2 * 2 * 2
 
 
 def test_agent_env_overrides_only_that_agents_episodes(tmp_path: Path, capsys) -> None:

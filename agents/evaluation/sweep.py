@@ -28,6 +28,11 @@ Choices:
 * In a randomized run, a swept env key that the scenario's ``randomization`` also draws is
   fixed at the swept value in that cell: its range is dropped, the other ranges are still
   drawn per seed (so e.g. an out-of-range leader deceleration is not overwritten).
+* No two cells may run the same episodes under two labels, so a key's values must differ as
+  values (``[1, 1.0]`` is refused: one number) and no two keys may set one config value (the
+  same key in ``sweep:`` and ``scenario_sweeps.<scenario>:``, a path inside another such as
+  ``env.ego.actuator`` and ``env.ego.actuator.tau_s``, or ``agent.<path>`` and
+  ``agent[<label>].<path>``); either is refused at load, naming the keys and values.
 * An agent's ``env:`` is merged after the cell's env, so it must not set a swept env key (nor,
   in a randomized run, draw one in its ``randomization``): its value would run in every cell
   under the cell's label. That is refused when the experiment loads, naming the agent and
@@ -47,6 +52,7 @@ from __future__ import annotations
 
 import copy
 import itertools
+import numbers
 import re
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
@@ -96,16 +102,81 @@ def parse_axes(sweep: dict[str, Any], where: str = "sweep") -> tuple[SweepAxis, 
             raise ConfigError(f"{where}.{key}: expected a list of values, got {values!r}")
         if not values:
             raise ConfigError(f"{where}.{key}: empty list; give at least one value")
-        if len(set(map(repr, values))) != len(values):
-            raise ConfigError(f"{where}.{key}: repeated values in {list(values)}")
+        _check_repeats(f"{where}.{key}", values)
         axes.append(SweepAxis(key, target, label, path, tuple(values)))
     return tuple(axes)
 
 
+def value_key(value: Any) -> Any:
+    """What makes two sweep values one cell, hashable: numbers by value (``1`` and ``1.0`` are
+    the same lag, though their CSV text differs), lists and mappings element by element."""
+    if isinstance(value, bool):
+        return (bool, value)  # True == 1 in Python, not in a config
+    if isinstance(value, numbers.Real):
+        return float(value)
+    if isinstance(value, (list, tuple)):
+        return tuple(value_key(v) for v in value)
+    if isinstance(value, dict):
+        return tuple(sorted((str(k), value_key(v)) for k, v in value.items()))
+    return repr(value)
+
+
+def _check_repeats(where: str, values: list[Any] | tuple[Any, ...]) -> None:
+    """Refuse two values of one key that are the same value: they would be two cells that run
+    the same episodes under two labels."""
+    seen: dict[Any, Any] = {}
+    for v in values:
+        key = value_key(v)
+        if key in seen:
+            raise ConfigError(f"{where}: {seen[key]!r} and {v!r} in {list(values)} are the same value (one cell "
+                              "twice); give each value once")
+        seen[key] = v
+
+
 def axes_for(exp: Experiment, scenario: str) -> tuple[SweepAxis, ...]:
-    """The experiment-wide axes, then the scenario's own (``scenario_sweeps``)."""
+    """The experiment-wide axes, then the scenario's own (``scenario_sweeps``); refuses two
+    axes that set the same config value (:func:`_check_overlaps`)."""
     extra = exp.scenario_sweeps.get(scenario, {})
-    return parse_axes(exp.sweep) + parse_axes(extra, f"scenario_sweeps.{scenario}")
+    axes = parse_axes(exp.sweep) + parse_axes(extra, f"scenario_sweeps.{scenario}")
+    _check_overlaps(axes, len(exp.sweep), scenario)
+    return axes
+
+
+def _check_overlaps(axes: tuple[SweepAxis, ...], n_common: int, scenario: str) -> None:
+    """Refuse two axes of which one would overwrite the other in every cell: the same key in
+    ``sweep:`` and ``scenario_sweeps.<scenario>:``, one path inside the other
+    (``env.ego.actuator`` and ``env.ego.actuator.tau_s``), or ``agent.<path>`` and
+    ``agent[<label>].<path>``. Their cells would run the same episodes under different labels.
+    ``n_common``: how many of ``axes`` come from ``sweep:`` (the rest: the scenario's own)."""
+    def where(i: int) -> str:
+        return "sweep" if i < n_common else f"scenario_sweeps.{scenario}"
+
+    for i, a in enumerate(axes):
+        for j in range(i + 1, len(axes)):
+            b = axes[j]
+            if not _same_target(a, b):
+                continue
+            if a.key == b.key:
+                raise ConfigError(
+                    f"{where(j)}.{b.key}: also swept in sweep: ({list(a.values)}); the scenario's values "
+                    f"{list(b.values)} would replace them in every cell. Sweep a key in one place: remove it from "
+                    f"sweep: (and give each scenario its values under scenario_sweeps:) or from {where(j)}"
+                )
+            raise ConfigError(
+                f"{where(j)}.{b.key}: sets what {where(i)}.{a.key} also sets, so one of them would be overwritten "
+                f"in every cell (cells that run the same episodes under different labels); sweep it under one key "
+                f"(an agent's own values: agent[<label>] keys, or its cells:)"
+            )
+
+
+def _same_target(a: SweepAxis, b: SweepAxis) -> bool:
+    """Whether ``a`` and ``b`` set one config value (for some agent): the same target, one
+    path equal to or inside the other, and (agent keys) a label in common."""
+    if a.target != b.target:
+        return False
+    if a.target == "agent" and None not in (a.agent_label, b.agent_label) and a.agent_label != b.agent_label:
+        return False
+    return a.path == b.path or a.path.startswith(b.path + ".") or b.path.startswith(a.path + ".")
 
 
 def cells(axes: tuple[SweepAxis, ...]) -> list[Cell]:
