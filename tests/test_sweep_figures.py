@@ -11,7 +11,7 @@ import yaml
 
 from agents.evaluation.cli import main
 from agents.evaluation.results import ResultsDir
-from agents.evaluation.sweep_figures import _modelled_tau, cell_stats
+from agents.evaluation.sweep_figures import _curves, _modelled_tau, cell_stats, summarize_cells, write_sweep_outputs
 
 
 @pytest.fixture(scope="module")
@@ -82,3 +82,55 @@ def test_modelled_tau_from_the_agent_config_or_the_scenario(tmp_path: Path) -> N
     assert _modelled_tau(res, "cut-in", "am-none", {}) == 0.6  # no lag model: the nominal lag
     assert _modelled_tau(res, "cut-in", "mpc", {"sweep.agent.actuator_tau_s": 1.0}) == 1.0
     assert _modelled_tau(res, "cut-in", "mpc", {"sweep.agent[other].actuator_tau_s": 1.0}) == 0.4
+    assert _modelled_tau(res, "cut-in", "mpc", {"sweep.agent.actuator_tau_s": 0.0}) == 0.6  # 0: no lag model
+
+
+def _rows(taus: list[tuple[float, float]]) -> list[dict]:
+    """Synthetic rows of pd, one per (true tau, swept modelled tau) cell."""
+    return [{"scenario": "cut-in", "agent": "pd", "sweep.env.ego.actuator.tau_s": true, "sweep.agent.actuator_tau_s": model,
+             "collision": 0, "hard_accel_violations": 0, "accel_dev_rms": true + model, "rms_jerk": 1.0,
+             "min_front_gap_m": 5.0} for true, model in taus]
+
+
+@pytest.mark.parametrize("model", [(0.5, 1.0), (0.0, 0.5)])
+def test_degradation_with_the_modelled_tau_swept(tmp_path: Path, capsys, model: tuple[float, float]) -> None:
+    """Equal ratios (0.5/0.5, 1.0/1.0) made sorted() compare the cells' dicts (TypeError); a
+    modelled tau of 0 divided by zero. Each modelled value is now its own curve, 0 against the
+    scenario's nominal tau."""
+    (tmp_path / "config").mkdir()
+    (tmp_path / "config" / "scenario-cut-in.yaml").write_text("ego: {actuator: {tau_s: 0.5}}\n")
+    res = ResultsDir(tmp_path)
+    rows = _rows([(true, m) for true in (0.5, 1.0) for m in model])
+    _, files = write_sweep_outputs(res, rows)
+    assert [f.name for f in files if f.name.startswith("degradation")] == ["degradation_cut-in.png"]
+    assert "warning" not in capsys.readouterr().err
+    curves = _curves(res, "cut-in", summarize_cells(rows))
+    zero = "pd, modelled tau 0 s (no lag model: vs the nominal)"
+    assert list(curves) == ([zero, "pd, modelled tau 0.5 s"] if model[0] == 0 else
+                            ["pd, modelled tau 0.5 s", "pd, modelled tau 1 s"])
+    assert [x for x, _ in curves["pd, modelled tau 0.5 s"]] == [1.0, 2.0]
+    if model[0] == 0:
+        assert [x for x, _ in curves[zero]] == [1.0, 2.0]  # against the nominal 0.5 s
+
+
+def test_a_figure_that_fails_is_a_warning_not_a_lost_report(sweep_run: Path, tmp_path: Path, capsys,
+                                                             monkeypatch) -> None:
+    """report.md, summary.json and the other figures are written; the failed figure is named,
+    not linked, and its older file removed (--no-figures would link it)."""
+    import agents.evaluation.sweep_figures as sweep_figures
+
+    copy = tmp_path / "run"
+    shutil.copytree(sweep_run, copy)
+    (copy / "report.md").unlink()
+
+    def broken(*args, **kwargs):
+        raise ZeroDivisionError("float division by zero")
+
+    monkeypatch.setattr(sweep_figures, "_degradation_figure", broken)
+    assert main(["report", str(copy)]) == 0
+    err = capsys.readouterr().err
+    assert ("warning: figures/degradation_leader-braking_env.ego.actuator.dead_time_s_0.png not drawn "
+            "(ZeroDivisionError: float division by zero)") in err
+    report = (copy / "report.md").read_text(encoding="utf-8")
+    assert "](figures/degradation_" not in report and "figures/sweep_leader-braking_idm.png" in report
+    assert not list((copy / "figures").glob("degradation_*.png"))

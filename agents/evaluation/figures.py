@@ -140,10 +140,28 @@ def _episode_figures(res: ResultsDir, scene: Scene, episode: tuple[str, str, int
 def drawn_or_kept(out: Path, make: Callable[[], Any], draw: bool, dpi: int = 110) -> list[Path]:
     """``[out]`` after saving the figure ``make()`` there; without ``draw``, ``[out]`` if a
     figure was drawn there before, else ``[]``: ``--no-figures`` means "do not (re)draw", not
-    "forget the figures" (one place decides which figures a report links, drawn or not)."""
-    if draw:
+    "forget the figures" (one place decides which figures a report links, drawn or not).
+
+    A figure that fails to draw costs only that figure: the report (tables, summary.json,
+    the other figures) is what a run is for, and it is written after the episodes. The
+    failure is a warning naming the figure and the error; an older file of that name is
+    removed (it no longer matches the rows, and ``--no-figures`` would link it) and ``[]``
+    returned.
+    """
+    if not draw:
+        return [out] if out.is_file() else []
+    import matplotlib.pyplot as plt  # noqa: PLC0415 - matplotlib loads only when figures are drawn
+
+    before = set(plt.get_fignums())
+    try:
         return [save_figure(make(), out, dpi)]
-    return [out] if out.is_file() else []
+    except Exception as exc:  # noqa: BLE001 - any drawing bug: warn, keep the report
+        for num in set(plt.get_fignums()) - before:  # what make() had opened when it failed
+            plt.close(num)
+        out.unlink(missing_ok=True)
+        print(f"warning: {out.parent.name}/{out.name} not drawn ({type(exc).__name__}: {exc}); the report is "
+              "written without it", file=sys.stderr)
+        return []
 
 
 def save_figure(fig: Any, out: Path, dpi: int = 110) -> Path:

@@ -15,9 +15,17 @@ The *modelled* tau of an agent is the lag its config assumes: a swept agent key 
 ``tau_s`` (``agent.actuator_tau_s``, ``agent[label].actuator.tau_s``), else its resolved
 config (``actuator_tau_s`` of the speed-shaping agents, ``actuator.tau_s`` of the AM agents),
 else - for agents without a lag model (IDM, PD, RL, ``actuator.model: none``) - the
-scenario's configured (nominal) tau, the lag their design or training saw. Agents with
+scenario's configured (nominal) tau, the lag their design or training saw. A modelled tau of
+0 (``actuator_tau_s: 0``, the speed-shaping agents' "no lag inversion"), configured or swept,
+is no lag model either: such cells are plotted against the nominal tau too (a ratio against 0
+does not exist). An agent whose modelled tau is swept gets one curve per modelled value
+(legend ``<agent>, modelled tau <value> s``): its cells are different designs that share
+ratios (true and modelled tau both 0.5 or both 1.0 are ratio 1). Agents with
 ``actuator.model: identified`` fit the lag at reset; their ratio is against the nominal tau
 they would otherwise assume, so a flat curve shows the identification removing the mismatch.
+
+A figure that cannot be drawn is a warning naming it, not a failed report
+(:func:`~agents.evaluation.figures.drawn_or_kept`).
 """
 
 from __future__ import annotations
@@ -76,12 +84,30 @@ def summarize_cells(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
 
 def _modelled_tau(res: ResultsDir, scenario: str, agent: str, cell: dict[str, Any]) -> float:
+    """The lag ``agent`` assumes in ``cell`` (see the module doc); the scenario's nominal tau
+    when it has no lag model, a modelled tau of 0 (no lag inversion) included."""
+    tau = _swept_tau(agent, cell)
+    if tau is None:
+        tau = _configured_tau(res.saved_config(f"agent-{agent}"))
+    if tau is not None and tau > 0:
+        return tau
+    scen = res.saved_config(f"scenario-{scenario}")
+    return float(scen.get("ego", {}).get("actuator", {}).get("tau_s", EgoConfig().actuator.tau_s))
+
+
+def _swept_tau(agent: str, cell: dict[str, Any]) -> float | None:
+    """The cell's value of a swept agent key ending in ``tau_s`` that applies to ``agent``."""
     for col, value in cell.items():
         if col.startswith(COLUMN_PREFIX + "agent") and col.endswith("tau_s") and value is not None:
             label = col[len(COLUMN_PREFIX + "agent"):].split("]")[0].lstrip("[") if "[" in col else None
             if label is None or label == agent:
                 return float(value)
-    cfg = res.saved_config(f"agent-{agent}")
+    return None
+
+
+def _configured_tau(cfg: dict[str, Any]) -> float | None:
+    """The lag an agent's resolved config models (``actuator_tau_s``, or ``actuator.tau_s`` of
+    a first-order or identified actuator model); None without one."""
     actuator = cfg.get("actuator")
     if not isinstance(actuator, dict):
         actuator = {}
@@ -89,8 +115,7 @@ def _modelled_tau(res: ResultsDir, scenario: str, agent: str, cell: dict[str, An
         return float(cfg["actuator_tau_s"])
     if actuator.get("model") in ("first_order", "identified") and actuator.get("tau_s"):
         return float(actuator["tau_s"])
-    scen = res.saved_config(f"scenario-{scenario}")
-    return float(scen.get("ego", {}).get("actuator", {}).get("tau_s", EgoConfig().actuator.tau_s))
+    return None
 
 
 def write_sweep_outputs(res: ResultsDir, rows: list[dict[str, Any]], figures: bool = True) -> tuple[list[str], list[Path]]:
@@ -210,12 +235,10 @@ def _degradation_figure(res: ResultsDir, scenario: str, sel: list[dict[str, Any]
     import matplotlib.pyplot as plt  # noqa: PLC0415
 
     fig, axes = plt.subplots(1, 4, figsize=(15, 3.4))
-    for agent in dict.fromkeys(c["agent"] for c in sel):
-        pts = sorted((c[TRUE_TAU] / _modelled_tau(res, scenario, agent, c), c) for c in sel
-                     if c["agent"] == agent and c[TRUE_TAU] is not None)
+    for name, pts in _curves(res, scenario, sel).items():
         pts_x = [p for p, _ in pts]
         for ax, (metric, label) in zip(axes, FIGURE_METRICS):
-            ax.plot(pts_x, [c[metric] for _, c in pts], marker="o", ms=3, label=agent)
+            ax.plot(pts_x, [c[metric] for _, c in pts], marker="o", ms=3, label=name)
             ax.set_title(label, fontsize=9)
     for ax in axes:
         ax.set_xlabel("true tau / modelled tau")
@@ -226,3 +249,18 @@ def _degradation_figure(res: ResultsDir, scenario: str, sel: list[dict[str, Any]
     fig.suptitle(f"{scenario}: degradation with the lag mismatch" + (f" ({title})" if title else ""), fontsize=10)
     fig.tight_layout()
     return fig
+
+
+def _curves(res: ResultsDir, scenario: str, sel: list[dict[str, Any]]) -> dict[str, list[tuple[float, dict[str, Any]]]]:
+    """{legend label: [(mismatch ratio, cell), ...] sorted by the ratio}: one curve per agent,
+    or per agent and modelled tau where that is swept (its cells are different designs, and
+    they share ratios: true and modelled tau 0.5 and 1.0 are both 1)."""
+    out: dict[str, list[tuple[float, dict[str, Any]]]] = {}
+    for c in sel:
+        if c[TRUE_TAU] is None:
+            continue
+        swept = _swept_tau(c["agent"], c)
+        name = c["agent"] if swept is None else f"{c['agent']}, modelled tau {swept:g} s" + (
+            " (no lag model: vs the nominal)" if swept <= 0 else "")
+        out.setdefault(name, []).append((c[TRUE_TAU] / _modelled_tau(res, scenario, c["agent"], c), c))
+    return {name: sorted(pts, key=lambda p: p[0]) for name, pts in out.items()}  # by the ratio only, not the cells
