@@ -209,3 +209,25 @@ def test_agent_env_setting_a_swept_key_is_refused(tmp_path: Path, capsys, env: d
     out = tmp_path / "run"
     assert main(["evaluate", "--experiment", str(path), "--out", str(out), "--quiet"]) == 2
     assert "\n" not in capsys.readouterr().err.strip() and not out.exists()
+
+
+def test_a_list_valued_key_is_swept(tmp_path: Path, capsys) -> None:
+    """Sweeping accel-limit pairs failed with "TypeError: unhashable type: 'list'" at load
+    (and override_at took the list for one to index into)."""
+    limits = "sweep.env.ego.actuator.accel_limits_mps2"
+    agents = ["idm", {"agent": "idm-follower", "label": "follower",
+                      "cells": {"env.ego.actuator.accel_limits_mps2": [[-6.0, 4.0]]}}]
+    path = _write(tmp_path, {"env.ego.actuator.accel_limits_mps2": [[-3, 2], [-6.0, 4.0]]}, agents=agents, episodes=1)
+    tasks = tasks_of(load_experiment(path))
+    assert [(t.agent.name, t.env_config["ego"]["actuator"]["accel_limits_mps2"]) for t in tasks] == [
+        ("idm", [-3, 2]), ("idm", [-6.0, 4.0]), ("follower", [-6.0, 4.0])]
+    out = tmp_path / "run"
+    assert main(["evaluate", "--experiment", str(path), "--out", str(out), "--quiet", "--no-figures"]) == 0
+    rows = _rows(out)
+    assert [r[limits] for r in rows] == ["[-3, 2]", "[-6.0, 4.0]", "[-6.0, 4.0]"]
+    assert rows[0]["max_abs_accel"] != rows[1]["max_abs_accel"]  # the limits reached the episodes
+    assert main(["evaluate", "--experiment", str(path), "--out", str(out), "--resume", "--no-figures"]) == 0
+    assert "3 already done, 0 to run" in capsys.readouterr().out  # the cells' text reads back as the same cells
+    agents[1]["cells"] = {"env.ego.actuator.accel_limits_mps2": [[-6.0, 5.0]]}  # type: ignore[index]
+    with pytest.raises(ConfigError, match=r"\[\[-6\.0, 5\.0\]\] not among the sweep's values \[\[-3, 2\], \[-6\.0, 4\.0\]\]"):
+        load_experiment(_write(tmp_path, {"env.ego.actuator.accel_limits_mps2": [[-3, 2], [-6.0, 4.0]]}, agents=agents))

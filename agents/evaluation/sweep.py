@@ -23,6 +23,8 @@ Choices:
 * Key paths use the scenario YAML's structure; list elements are indexed by integers
   (``env.vehicles.0.x_m``), and the whole list is copied from the scenario's config with that
   element changed (the env's overrides replace lists, they do not merge them).
+* A value may itself be a list (``env.ego.actuator.accel_limits_mps2: [[-3, 2], [-6, 4]]``):
+  it replaces the key's whole list, and its column text is the list as written (``[-3, 2]``).
 * ``agent.<path>`` must be a valid key of every agent of the experiment (an error names the
   agent that rejects it); target one agent with ``agent[<label>].<path>``.
 * In a randomized run, a swept env key that the scenario's ``randomization`` also draws is
@@ -237,6 +239,8 @@ def override_at(base: dict[str, Any], path: str, value: Any) -> dict[str, Any]:
     """
     head, _, rest = path.partition(".")
     node = base.get(head) if isinstance(base, dict) else None
+    if not rest:  # the value itself, also a whole list (e.g. ego.actuator.accel_limits_mps2)
+        return {head: value}
     if isinstance(node, (list, tuple)):
         items = copy.deepcopy(list(node))
         idx_text, _, tail = rest.partition(".")
@@ -249,8 +253,6 @@ def override_at(base: dict[str, Any], path: str, value: Any) -> dict[str, Any]:
         else:
             items[idx] = value
         return {head: items}
-    if not rest:
-        return {head: value}
     return {head: override_at(node if isinstance(node, dict) else {}, rest, value)}
 
 
@@ -344,26 +346,26 @@ def _sets_path(overrides: dict[str, Any], path: str) -> bool:
 
 
 def _check_cells(exp: Experiment, agent: AgentSpec) -> None:
-    swept: dict[str, set[Any]] = {}
+    swept: dict[str, dict[Any, Any]] = {}  # key -> {value_key: value}
     for scenario in (s for s in exp.scenarios if agent.runs_on(s)):
         for axis in axes_for(exp, scenario):
-            swept.setdefault(axis.key, set()).update(axis.values)
+            swept.setdefault(axis.key, {}).update((value_key(v), v) for v in axis.values)
     for key, values in agent.cells.items():
         where = f"agents.{agent.name}.cells.{key}"
         if key not in swept:
             raise ConfigError(f"{where}: not a swept key of this agent's scenarios; swept: {', '.join(swept) or 'none'}")
         if not isinstance(values, (list, tuple)) or not values:
             raise ConfigError(f"{where}: a non-empty list of the sweep's values, got {values!r}")
-        extra = [v for v in values if v not in swept[key]]
+        extra = [v for v in values if value_key(v) not in swept[key]]
         if extra:
-            raise ConfigError(f"{where}: {extra} not among the sweep's values {sorted(swept[key], key=repr)}")
+            raise ConfigError(f"{where}: {extra} not among the sweep's values {list(swept[key].values())}")
 
 
 def runs_in(agent: AgentSpec, cell: Cell) -> bool:
     """Whether ``agent`` runs in ``cell``: each of its ``cells:`` keys that the cell sweeps has a
     listed value."""
-    values = {axis.key: value for axis, value in cell}
-    return all(values[key] in allowed for key, allowed in agent.cells.items() if key in values)
+    values = {axis.key: value_key(value) for axis, value in cell}
+    return all(values[key] in {value_key(v) for v in allowed} for key, allowed in agent.cells.items() if key in values)
 
 
 def validate_tasks(tasks: list[Any]) -> None:
