@@ -231,3 +231,35 @@ def test_a_list_valued_key_is_swept(tmp_path: Path, capsys) -> None:
     agents[1]["cells"] = {"env.ego.actuator.accel_limits_mps2": [[-6.0, 5.0]]}  # type: ignore[index]
     with pytest.raises(ConfigError, match=r"\[\[-6\.0, 5\.0\]\] not among the sweep's values \[\[-3, 2\], \[-6\.0, 4\.0\]\]"):
         load_experiment(_write(tmp_path, {"env.ego.actuator.accel_limits_mps2": [[-3, 2], [-6.0, 4.0]]}, agents=agents))
+
+
+@pytest.mark.parametrize(("agent", "sweep", "message"), [
+    ("pd", {"env.action.mode": ["acceleration", "velocity"]},
+     r"agent pd on leader-braking, sweep cell env\.action\.mode = 'velocity': action\.mode 'velocity', but pd commands "
+     r"acceleration; give pd only the cells it can drive \(cells: \{env\.action\.mode: \[\.\.\.\]\}\)"),
+    ("idm", {"env.ego.actuator.tau_s": [0.5], "env.observation.type": ["kinematics"]},
+     r"agent idm on leader-braking, sweep cell env\.ego\.actuator\.tau_s = 0\.5, env\.observation\.type = 'kinematics': "
+     r"env observation\.type 'kinematics' would be replaced by the agent's own \('scene'.*do not sweep "
+     r"env\.observation\.type$"),
+])
+def test_sweep_cells_get_the_agent_env_checks_before_the_folder(tmp_path: Path, capsys, agent: str, sweep: dict,
+                                                                 message: str) -> None:
+    """Only the scenario's base config was checked: pd ran the velocity cell (every episode
+    failed), and idm drove on its own observation in a cell labelled kinematics."""
+    out = tmp_path / "run"
+    path = _write(tmp_path, sweep, agents=[agent], episodes=1)
+    assert main(["evaluate", "--experiment", str(path), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert re.search(message, err) and "\n" not in err, err
+    assert not out.exists()
+
+
+def test_an_agent_kept_out_of_the_cells_it_cannot_drive_runs(tmp_path: Path) -> None:
+    """The per-cell check honours an agent's cells: (the fix its message suggests)."""
+    from agents.evaluation.cli import resolved_configs
+
+    agents = ["idm", {"agent": "pd", "cells": {"env.action.mode": ["acceleration"]}}]
+    exp = load_experiment(_write(tmp_path, {"env.action.mode": ["acceleration", "velocity"]}, agents=agents, episodes=1))
+    resolved_configs(exp)  # runs check_agent_env for every agent: accepted
+    assert {(t.agent.name, t.env_config["action"]["mode"]) for t in tasks_of(exp)} == {
+        ("idm", "acceleration"), ("idm", "velocity"), ("pd", "acceleration")}

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.base import available_agents, load_agent_config, make_agent
+from agents.evaluation import sweep
 from agents.evaluation.experiment import (
     DEFAULT_EXPERIMENT,
     Experiment,
@@ -239,7 +240,9 @@ def check_agent_env(exp: Experiment, spec: Any, agent: Any, scenario_configs: di
     """Refuse, before any episode, an env the agent cannot drive or a setting the runner would
     override: an action mode the agent does not command (``action_modes``: the speed-shaping
     agents and PD plan accelerations) and an ``observation.type`` other than the agent's own
-    (the runner always gives an agent the observation it reads).
+    (the runner always gives an agent the observation it reads). Every sweep cell the agent
+    runs in is checked (a swept ``env.action.mode`` or ``env.observation.type``), not only
+    the scenario's base config.
 
     :param scenario_configs: the run's resolved scenario configs (``scenario-<s>``, plain
         data): an agent without its own ``env`` drives these; one with it gets its config
@@ -252,20 +255,33 @@ def check_agent_env(exp: Experiment, spec: Any, agent: Any, scenario_configs: di
     for s in exp.scenarios:
         if not spec.runs_on(s):
             continue
-        env = deep_merge(exp.env_config(s), spec.env)
-        mode = (load_scenario_config(s, deep_merge(env, {"randomized": exp.randomized})).action.mode if spec.env
-                else scenario_configs[f"scenario-{s}"]["action"]["mode"])
-        if mode not in modes:
-            raise ConfigError(
-                f"agent {spec.name} on {s}: action.mode {mode!r}, but {spec.agent} commands {' or '.join(modes)}; "
-                f"drop the env's action.mode, or run it with another agent"
-            )
-        obs = env.get("observation", {}).get("type") if isinstance(env.get("observation"), dict) else None
-        if obs is not None and obs != own_obs:
-            raise ConfigError(
-                f"agent {spec.name} on {s}: env observation.type {obs!r} would be replaced by the agent's own "
-                f"({own_obs!r}: the runner gives every agent the observation it reads); drop observation.type"
-            )
+        if spec.env:
+            load_scenario_config(s, deep_merge(deep_merge(exp.env_config(s), spec.env), {"randomized": exp.randomized}))
+        for cell, cell_env in sweep.cell_envs(exp, s):
+            if not sweep.runs_in(spec, cell):
+                continue
+            env = deep_merge(cell_env, spec.env)  # what the runner's tasks carry (runner.tasks_of)
+            where = f"agent {spec.name} on {s}" + (f", sweep cell {sweep.describe_cell(cell)}" if cell else "")
+            mode = _setting(env, "action", "mode") or scenario_configs[f"scenario-{s}"]["action"]["mode"]
+            if mode not in modes:
+                key = sweep.swept_key(cell, "action.mode")
+                fix = (f"give {spec.name} only the cells it can drive (cells: {{{key}: [...]}}) or sweep the mode "
+                       "without it" if key else "drop the env's action.mode, or run it with another agent")
+                raise ConfigError(f"{where}: action.mode {mode!r}, but {spec.agent} commands {' or '.join(modes)}; {fix}")
+            obs = _setting(env, "observation", "type")
+            if obs is not None and obs != own_obs:
+                key = sweep.swept_key(cell, "observation.type")
+                fix = f"do not sweep {key}" if key else "drop observation.type"
+                raise ConfigError(
+                    f"{where}: env observation.type {obs!r} would be replaced by the agent's own "
+                    f"({own_obs!r}: the runner gives every agent the observation it reads); {fix}"
+                )
+
+
+def _setting(env: dict[str, Any], section: str, key: str) -> Any:
+    """``env[section][key]`` of env overrides, None where they do not set it."""
+    node = env.get(section)
+    return node.get(key) if isinstance(node, dict) else None
 
 
 def with_videos(tasks: list[Any], exp: Experiment, out: Path) -> list[Any]:
@@ -289,8 +305,6 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from agents.evaluation.report import comparison_table, write_report  # noqa: PLC0415
     from agents.evaluation.results import ResultsDir  # noqa: PLC0415
     from agents.evaluation.runner import check_agents, run_tasks, tasks_of  # noqa: PLC0415
-    from agents.evaluation.sweep import columns as sweep_columns  # noqa: PLC0415
-    from agents.evaluation.sweep import episode_count, validate_tasks  # noqa: PLC0415
     from agents.progress import progress_bar  # noqa: PLC0415
 
     if args.workers is not None and args.workers < 1:
@@ -315,12 +329,12 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         )
     if args.video:
         tasks = with_videos(tasks, exp, out)
-    validate_tasks(tasks)  # every sweep cell's config, before any file or episode
+    sweep.validate_tasks(tasks)  # every sweep cell's config, before any file or episode
     if args.resume and not (Path(out) / "experiment.yaml").exists() and not args.quiet:
         print(f"note: {out} holds no run yet; --resume starts a new one there", file=sys.stderr)
     configs = resolved_configs(exp, run, run_scenarios)  # missing RL models: all their train commands
     check_agents(tasks)  # the RL models load and fit their envs
-    res = ResultsDir(out, sweep_columns(exp))
+    res = ResultsDir(out, sweep.columns(exp))
     res.start(to_dict(exp), configs, resume=args.resume)
     if exp.episodes > 1 and not args.quiet:
         for s in exp.scenarios:
@@ -331,7 +345,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     done = res.done_keys()
     todo = [t for t in tasks if t.key not in done]
     if not args.quiet:
-        print(episode_count(exp, len(tasks), len(tasks) - len(todo)))
+        print(sweep.episode_count(exp, len(tasks), len(tasks) - len(todo)))
         if len(tasks) < len(all_tasks):
             print(f"only {', '.join(run)} on {', '.join(run_scenarios)}: {len(tasks)} of the experiment's "
                   f"{len(all_tasks)} episodes")

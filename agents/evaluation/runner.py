@@ -27,7 +27,7 @@ from agents.base import Agent, AgentStats, load_agent_config, make_agent
 from agents.evaluation import sweep
 from agents.evaluation.experiment import AgentSpec, Experiment
 from agents.evaluation.interrupts import Interrupted, interrupted_by, single_threaded, worker_init
-from av_mpc_env.config import deep_merge, to_dict
+from av_mpc_env.config import deep_merge
 from av_mpc_env.registry import ScenarioEntry, ensure_registered
 
 EXECUTORS = ("sequential", "process", "ray")
@@ -124,13 +124,10 @@ def tasks_of(exp: Experiment, trace_seeds: Iterable[int] | None = None, all_trac
     keep = set(trace_seeds if trace_seeds is not None else (exp.trace_seeds or (exp.seed,)))
     tasks = []
     for scenario in exp.scenarios:
-        axes = sweep.axes_for(exp, scenario)
-        env = exp.env_config(scenario)
-        base = to_dict(av_mpc_env.load_scenario_config(scenario, env)) if axes else {}
         agents = [a for a in exp.agents if a.runs_on(scenario)]
-        agent_base = {a.name: _agent_defaults(a) for a in agents} if any(x.target == "agent" for x in axes) else {}
-        for cell in sweep.cells(axes):
-            cell_env = deep_merge(env, sweep.env_override(base, cell, exp.randomized)) if axes else env
+        swept_agents = any(x.target == "agent" for x in sweep.axes_for(exp, scenario))
+        agent_base = {a.name: _agent_defaults(a) for a in agents} if swept_agents else {}
+        for cell, cell_env in sweep.cell_envs(exp, scenario):
             seeds = exp.seeds_for(scenario, cell_env)  # loads the scenario config: once per cell, not per agent
             for agent in (a for a in agents if sweep.runs_in(a, cell)):
                 spec_ = sweep.agent_override(agent, agent_base.get(agent.name, {}), cell)

@@ -48,6 +48,10 @@ Choices:
   (:func:`~av_mpc_env.load_scenario_config`, :func:`~agents.base.make_agent`) before the
   first episode, so an unknown key, an empty list or an out-of-range value is one line
   naming the sweep key, e.g. ``sweep env.ego.actuator.tau_s = -1 (scenario cut-in): ...``.
+  The checks of what an agent can drive (:func:`agents.evaluation.cli.check_agent_env`: its
+  action mode, the observation type the runner sets) look at each cell it runs in
+  (:func:`cell_envs`), so PD in a swept velocity cell, or a swept ``env.observation.type``,
+  is refused before the results folder.
 """
 
 from __future__ import annotations
@@ -178,7 +182,18 @@ def _same_target(a: SweepAxis, b: SweepAxis) -> bool:
         return False
     if a.target == "agent" and None not in (a.agent_label, b.agent_label) and a.agent_label != b.agent_label:
         return False
-    return a.path == b.path or a.path.startswith(b.path + ".") or b.path.startswith(a.path + ".")
+    return paths_overlap(a.path, b.path)
+
+
+def paths_overlap(a: str, b: str) -> bool:
+    """Whether setting one dotted config path sets (part of) the other: equal, or one inside
+    the other (``ego.actuator`` and ``ego.actuator.tau_s``)."""
+    return a == b or a.startswith(b + ".") or b.startswith(a + ".")
+
+
+def swept_key(cell: Cell, path: str) -> str | None:
+    """The key of the cell's env axis that sets (part of) ``path`` (e.g. ``action.mode``), if any."""
+    return next((axis.key for axis, _ in cell if axis.target == "env" and paths_overlap(axis.path, path)), None)
 
 
 def cells(axes: tuple[SweepAxis, ...]) -> list[Cell]:
@@ -272,6 +287,23 @@ def env_override(base: dict[str, Any], cell: Cell, randomized: bool) -> dict[str
     if randomized and any(r.get("key") in fixed for r in ranges):
         out["randomization"] = [r for r in ranges if r.get("key") not in fixed]
     return out
+
+
+def cell_envs(exp: Experiment, scenario: str) -> list[tuple[Cell, dict[str, Any]]]:
+    """Each cell of ``scenario`` with its env overrides: the experiment's
+    (:meth:`~agents.evaluation.experiment.Experiment.env_config`), then the cell's
+    (:func:`env_override`); one empty cell with the experiment's without a sweep. What the
+    episodes of a cell run on (an agent's own ``env`` goes on top), and what the up-front
+    checks of a run look at."""
+    axes = axes_for(exp, scenario)
+    env = exp.env_config(scenario)
+    if not axes:
+        return [((), env)]
+    from av_mpc_env import load_scenario_config  # noqa: PLC0415
+    from av_mpc_env.config import to_dict  # noqa: PLC0415
+
+    base = to_dict(load_scenario_config(scenario, env))
+    return [(cell, deep_merge(env, env_override(base, cell, exp.randomized))) for cell in cells(axes)]
 
 
 def agent_override(agent: AgentSpec, base: dict[str, Any], cell: Cell) -> AgentSpec:
