@@ -263,3 +263,27 @@ def test_an_agent_kept_out_of_the_cells_it_cannot_drive_runs(tmp_path: Path) -> 
     resolved_configs(exp)  # runs check_agent_env for every agent: accepted
     assert {(t.agent.name, t.env_config["action"]["mode"]) for t in tasks_of(exp)} == {
         ("idm", "acceleration"), ("idm", "velocity"), ("pd", "acceleration")}
+
+
+def test_the_episode_count_line_has_the_factors_of_what_runs(tmp_path: Path, capsys) -> None:
+    """A part of the run (--only-agent / --only-scenario) printed its own total with the whole
+    experiment's factors ("40 episodes: 2 scenario(s) x 20 sweep cells x 4 agent(s) x 1 seed(s)")."""
+    from agents.evaluation.sweep import episode_count
+
+    path = _write(tmp_path, {"env.ego.actuator.tau_s": [0.25, 1.0]}, scenarios=["leader-braking", "cut-in"], episodes=1)
+    out = tmp_path / "run"
+    assert main(["evaluate", "--experiment", str(path), "--out", str(out), "--only-agent", "idm",
+                 "--only-scenario", "leader-braking", "--no-figures"]) == 0
+    printed = capsys.readouterr().out.splitlines()
+    assert printed[0] == "2 episodes: 1 scenario(s) x 2 sweep cells x 1 agent(s) x 1 seed(s)"
+    assert printed[1] == "only idm on leader-braking: 2 of the experiment's 8 episodes"
+    # where the factors multiply to more, "at most" says why
+    once = load_experiment(_write(tmp_path, {"env.ego.actuator.tau_s": [0.25, 1.0]}, scenarios=["cut-in"],
+                                  randomized=False, agents=["idm"], episodes=3))
+    assert episode_count(once, tasks_of(once)) == ("2 episodes: 1 scenario(s) x 2 sweep cells x 1 agent(s) x 3 seed(s) "
+                                                   "at most (a scenario that does not depend on the seed runs once)")
+    fewer = load_experiment(_write(tmp_path, {"env.ego.actuator.tau_s": [0.25, 1.0]}, episodes=1, agents=[
+        "idm", {"agent": "idm", "label": "slow", "cells": {"env.ego.actuator.tau_s": [1.0]}}]))
+    assert episode_count(fewer, tasks_of(fewer), 1) == (
+        "3 episodes: 1 scenario(s) x 2 sweep cells x 2 agent(s) x 1 seed(s) at most (some agents run on fewer "
+        "scenarios or cells); 1 already done, 2 to run")

@@ -345,7 +345,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     done = res.done_keys()
     todo = [t for t in tasks if t.key not in done]
     if not args.quiet:
-        print(sweep.episode_count(exp, len(tasks), len(tasks) - len(todo)))
+        print(sweep.episode_count(exp, tasks, len(tasks) - len(todo)))
         if len(tasks) < len(all_tasks):
             print(f"only {', '.join(run)} on {', '.join(run_scenarios)}: {len(tasks)} of the experiment's "
                   f"{len(all_tasks)} episodes")

@@ -436,16 +436,32 @@ def validate_tasks(tasks: list[Any]) -> None:
                 raise ConfigError(f"{where} (agent {task.agent.name}): {exc}") from None
 
 
-def episode_count(exp: Experiment, total: int, done: int = 0) -> str:
-    """The line the CLI prints before the run, e.g. ``240 episodes (... 20 sweep cells ...)``."""
-    n_cells = exp.n_cells
+def episode_count(exp: Experiment, tasks: list[Any], done: int = 0) -> str:
+    """The line the CLI prints before the run, e.g. ``240 episodes: 3 scenario(s) x 20 sweep
+    cells x 2 agent(s) x 2 seed(s)``.
+
+    The factors are those of ``tasks`` (:class:`~agents.evaluation.runner.EpisodeTask`, the
+    episodes this command runs: a part of the experiment with ``--only-agent`` /
+    ``--only-scenario``), so they multiply to what runs; where they multiply to more (an
+    agent's ``scenarios:`` or ``cells:``, a scenario that runs one seed) the line says "at
+    most" and why.
+    """
+    scenarios = list(dict.fromkeys(t.scenario for t in tasks))
+    agents = {t.agent.name for t in tasks}
+    n_cells = [exp.n_cells[s] for s in scenarios]
     cells_text = ""
     if exp.sweep or exp.scenario_sweeps:
-        counts = sorted(set(n_cells.values()))
-        cells_text = (f"{counts[0]} sweep cells x " if len(counts) == 1 else
-                      f"{'/'.join(str(n_cells[s]) for s in exp.scenarios)} sweep cells (per scenario) x ")
-    text = (f"{total} episodes: {len(exp.scenarios)} scenario(s) x {cells_text}{len(exp.agents)} agent(s) "
+        cells_text = (f"{n_cells[0]} sweep cells x " if len(set(n_cells)) == 1 else
+                      f"{'/'.join(map(str, n_cells))} sweep cells (per scenario) x ")
+    text = (f"{len(tasks)} episodes: {len(scenarios)} scenario(s) x {cells_text}{len(agents)} agent(s) "
             f"x {exp.episodes} seed(s)")
-    if any(a.scenarios or a.cells for a in exp.agents):
-        text += " at most (some agents run on fewer scenarios or cells)"
-    return text + (f"; {done} already done, {total - done} to run" if done else "")
+    if sum(n_cells) * len(agents) * exp.episodes > len(tasks):
+        seeds: dict[tuple[str, str], set[int]] = {}
+        for t in tasks:
+            seeds.setdefault((t.scenario, t.cell), set()).add(t.seed)
+        why = [*(["some agents run on fewer scenarios or cells"]
+                 if any(a.scenarios or a.cells for a in exp.agents if a.name in agents) else []),
+               *(["a scenario that does not depend on the seed runs once"]
+                 if any(len(s) < exp.episodes for s in seeds.values()) else [])]
+        text += " at most" + (f" ({'; '.join(why)})" if why else "")
+    return text + (f"; {done} already done, {len(tasks) - done} to run" if done else "")
