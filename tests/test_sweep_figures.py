@@ -134,3 +134,15 @@ def test_a_figure_that_fails_is_a_warning_not_a_lost_report(sweep_run: Path, tmp
     report = (copy / "report.md").read_text(encoding="utf-8")
     assert "](figures/degradation_" not in report and "figures/sweep_leader-braking_idm.png" in report
     assert not list((copy / "figures").glob("degradation_*.png"))
+
+
+def test_readme_names_the_sweep_figures_as_they_are_drawn(sweep_run: Path) -> None:
+    """README gave degradation_<scenario>_<other key>=<value>.png; the files are named
+    _<key>_<value> with the value in its shortest form (0.0 -> 0)."""
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    template = "degradation_<scenario>_<key>_<value>.png"
+    assert f"`figures/{template}`" in readme and "0.0 is `_0`" in readme
+    names = {p.name for p in (sweep_run / "figures").glob("degradation_*.png")}
+    key = "env.ego.actuator.dead_time_s"
+    assert names == {template.replace("<scenario>", "leader-braking").replace("<key>", key).replace("<value>", v)
+                     for v in ("0", "0.2")}

@@ -6,10 +6,18 @@
 * ``figures/sweep_<scenario>_<agent>.png`` - per agent, heatmaps of collision rate,
   accel_dev_rms, rms_jerk and p5 of min_front_gap_m over the scenario's first two swept keys
   (one key: a single row). Further swept keys get one figure per combination of their values
-  (``..._<key>=<value>.png``).
-* ``figures/degradation_<scenario>[_<key>=<value>].png`` - when the true lag
+  (``sweep_<scenario>_<agent>_<key>_<value>.png``).
+* ``figures/degradation_<scenario>[_<key>_<value>].png`` - when the true lag
   ``env.ego.actuator.tau_s`` is swept: the same four metrics against the mismatch ratio
-  ``true tau / modelled tau``, one curve per agent, one figure per value of the other keys.
+  ``true tau / modelled tau``, one curve per agent, one figure per combination of values of
+  the other swept keys (not the modelled tau), e.g.
+  ``degradation_cut-in_env.ego.actuator.dead_time_s_0.2.png``.
+
+In these names (and the figures' titles) a float value is in its shortest form (``%g``: 0.0
+is ``0``, 1.0 is ``1``), unlike the time-series figures, which name a cell by its CSV text
+(``..._dead_time_s_0.0_...``); characters other than letters, digits, ``.``, ``_`` and ``-``
+become ``_`` (:func:`~agents.evaluation.results.safe_name`). Existing results folders link
+their figures by these names, so they are kept.
 
 The *modelled* tau of an agent is the lag its config assumes: a swept agent key ending in
 ``tau_s`` (``agent.actuator_tau_s``, ``agent[label].actuator.tau_s``), else its resolved
