@@ -193,22 +193,37 @@ def test_paired_differences_pair_the_same_seed_in_the_same_cell() -> None:
     assert d["n"] == 2 and d["mean"] == pytest.approx((1.0 + 4.0) / 2)
 
 
-@pytest.mark.parametrize(("env", "how"), [
-    ({"ego": {"actuator": {"tau_s": 0.3}}}, "sets"),
-    ({"ego": {"actuator": {"dead_time_s": 0.1}}, "vehicles": [{"x_m": 30.0}]}, "sets"),  # a list replaces vehicles.0...
-    ({"randomization": [{"key": "ego.actuator.tau_s", "low": 0.2, "high": 0.4}]}, "draws (randomization)"),
+@pytest.mark.parametrize(("env", "cells", "message"), [
+    ({"ego": {"actuator": {"tau_s": 0.3}}}, {},
+     r"sets ego\.actuator\.tau_s = 0\.3, but sweep key env\.ego\.actuator\.tau_s runs it at \[0\.25, 1\.0\] "
+     r"\(scenario leader-braking\).*Remove it from the agent's env \(the cells set it\)$"),
+    ({"ego": {"actuator": {"tau_s": 1.0}}}, {},  # one of the swept values: cells: can keep the agent to it
+     r"sets ego\.actuator\.tau_s = 1\.0, .*or run the agent only in the cells of its value "
+     r"\(cells: \{env\.ego\.actuator\.tau_s: \[1\.0\]\}\)$"),
+    ({"ego": {"actuator": {"tau_s": 1.0}}}, {"env.ego.actuator.tau_s": [0.25, 1.0]}, r"sets ego\.actuator\.tau_s = 1\.0"),
+    ({"vehicles": [{"x_m": 30.0}]}, {},  # a list replaces vehicles.0.x_m whatever its values
+     r"sets vehicles = \[\{'x_m': 30\.0\}\], but sweep key env\.vehicles\.0\.x_m runs it at \[25\.0\]"),
+    ({"randomization": [{"key": "ego.actuator.tau_s", "low": 0.2, "high": 0.4}]}, {},
+     r"draws ego\.actuator\.tau_s \(randomization\), but sweep key env\.ego\.actuator\.tau_s runs it at"),
 ])
-def test_agent_env_setting_a_swept_key_is_refused(tmp_path: Path, capsys, env: dict, how: str) -> None:
+def test_agent_env_setting_a_swept_key_is_refused(tmp_path: Path, capsys, env: dict, cells: dict, message: str) -> None:
     """The agent's env is merged after the cell's: its value ran in every cell while the rows
     said 0.25 / 1.0 (or, with the leader's x swept, the agent's vehicles list replaced it)."""
     sweep = {"env.ego.actuator.tau_s": [0.25, 1.0], "env.vehicles.0.x_m": [25.0]}
-    path = _write(tmp_path, sweep, agents=["idm", {"agent": "idm", "label": "idm-own", "env": env}])
-    with pytest.raises(ConfigError, match=rf"agents\.idm-own\.env: {re.escape(how)} .*, which sweep key env\..* varies "
-                                          r"\(scenario leader-braking\).*Remove .* from the agent's env"):
+    path = _write(tmp_path, sweep, agents=["idm", {"agent": "idm", "label": "idm-own", "env": env, "cells": cells}])
+    with pytest.raises(ConfigError, match=r"^agents\.idm-own\.env: " + message):
         load_experiment(path)
     out = tmp_path / "run"
     assert main(["evaluate", "--experiment", str(path), "--out", str(out), "--quiet"]) == 2
     assert "\n" not in capsys.readouterr().err.strip() and not out.exists()
+
+
+def test_agent_env_at_the_value_of_the_cells_it_runs_is_accepted(tmp_path: Path) -> None:
+    """The rule of an RL agent's training env (with_training_envs): no cell it runs changes it."""
+    agents = ["idm", {"agent": "idm", "label": "idm-own", "env": {"ego": {"actuator": {"tau_s": 1.0}}},
+                      "cells": {"env.ego.actuator.tau_s": [1.0]}}]
+    tasks = tasks_of(load_experiment(_write(tmp_path, {"env.ego.actuator.tau_s": [0.25, 1.0]}, agents=agents)))
+    assert {(t.agent.name, t.sweep[0][1]) for t in tasks} == {("idm", 0.25), ("idm", 1.0), ("idm-own", 1.0)}
 
 
 def test_a_list_valued_key_is_swept(tmp_path: Path, capsys) -> None:

@@ -183,7 +183,7 @@ class Experiment:
                 raise ConfigError(f"{where}.scenario_sweeps: unknown scenario {s!r}; available: {', '.join(scenario_names())}")
         for s in self.scenarios:
             sweep.axes_for(self, s)  # malformed keys, empty lists
-        sweep.check_agents(self)
+        sweep.check_agent_specs(self)
 
     @property
     def n_cells(self) -> dict[str, int]:
@@ -402,40 +402,25 @@ def _check_training_env(exp: Experiment, entry: AgentSpec, trained: dict[str, An
     from ``source``) to another value, on a scenario the agent runs on."""
     from agents.evaluation import sweep  # noqa: PLC0415
 
-    model = dict(_leaves(trained))
+    model = dict(sweep.leaves(trained))
     for s in (s for s in exp.scenarios if entry.runs_on(s)):
         given = (("the experiment's env", exp.env), (f"scenario_overrides.{s}", exp.scenario_overrides.get(s, {})),
                  (f"the env of agent {entry.name}", entry.env))
         for where, overrides in given:
-            for path, value in _leaves(overrides):
-                for key in _overlapping(path, model):
+            for path, value in sweep.leaves(overrides):
+                for key in sweep.overlapping(path, model):
                     if path != key or value != model[key]:
                         raise _training_env_conflict(entry, s, key, model[key], source, f"{where} sets {path} = {value!r}",
                                                      f"remove {path} from {where}")
         for axis in (a for a in sweep.axes_for(exp, s) if a.target == "env"):
-            values = entry.cells.get(axis.key, axis.values)  # the cells this agent runs
-            for key in _overlapping(axis.path, model):
-                if axis.path != key or any(v != model[key] for v in values):
-                    raise _training_env_conflict(
-                        entry, s, key, model[key], source, f"the sweep runs {axis.key} at {list(values)}",
-                        f"run the agent only in the cells of its value (cells: {{{axis.key}: [{model[key]!r}]}})"
-                        if axis.path == key and model[key] in axis.values else "leave the agent out of this sweep",
-                    )
-
-
-def _leaves(tree: dict[str, Any], prefix: str = "") -> list[tuple[str, Any]]:
-    """(dotted path, value) of every non-mapping value of ``tree`` (a list is one value, as the
-    env's overrides replace lists whole)."""
-    out: list[tuple[str, Any]] = []
-    for key, value in tree.items():
-        path = f"{prefix}{key}"
-        out += _leaves(value, f"{path}.") if isinstance(value, dict) else [(path, value)]
-    return out
-
-
-def _overlapping(path: str, keys: dict[str, Any]) -> list[str]:
-    """The keys of ``keys`` that ``path`` sets or lies in (``vehicles`` and ``vehicles.0.x_m``)."""
-    return [k for k in keys if k == path or path.startswith(f"{k}.") or k.startswith(f"{path}.")]
+            conflict = sweep.conflicting_key(entry, axis, model)  # the rule of an agent's own env: one definition
+            if conflict is not None:
+                cells_fix = sweep.only_cells_of(axis, conflict, model[conflict])
+                raise _training_env_conflict(
+                    entry, s, conflict, model[conflict], source, f"the sweep runs {axis.key} at {list(sweep.values_run(entry, axis))}",
+                    f"run the agent only in the cells of its value ({cells_fix})" if cells_fix
+                    else "leave the agent out of this sweep",
+                )
 
 
 def _training_env_conflict(entry: AgentSpec, scenario: str, key: str, value: Any, source: str, given: str,

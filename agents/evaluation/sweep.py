@@ -35,11 +35,13 @@ Choices:
   same key in ``sweep:`` and ``scenario_sweeps.<scenario>:``, a path inside another such as
   ``env.ego.actuator`` and ``env.ego.actuator.tau_s``, or ``agent.<path>`` and
   ``agent[<label>].<path>``); either is refused at load, naming the keys and values.
-* An agent's ``env:`` is merged after the cell's env, so it must not set a swept env key (nor,
-  in a randomized run, draw one in its ``randomization``): its value would run in every cell
-  under the cell's label. That is refused when the experiment loads, naming the agent and
-  the key (the agent asked for its value explicitly, so the cell does not silently win
-  either); ``cells:`` runs an agent at some of the swept values only.
+* An agent's ``env:`` is merged after the cell's env, so it must not set a swept env key to
+  another value than a cell the agent runs (nor, in a randomized run, draw one in its
+  ``randomization``): its value would run there under the cell's label. That is refused when
+  the experiment loads, naming the agent and the key (the agent asked for its value
+  explicitly, so the cell does not silently win either); ``cells:`` keeps an agent to the
+  cells of its value. One rule (:func:`conflicting_key`) for an agent's own env and an RL
+  model's training env (:func:`~agents.evaluation.experiment.with_training_envs`).
 * An agent's ``cells:`` restricts it to the cells whose value of each listed key is in its
   list (a subset of the key's sweep values; a scenario without that axis runs all its cells):
   a costly agent can run a coarser grid. Its missing cells are empty in the tables and
@@ -321,7 +323,7 @@ def describe_cell(cell: Cell, scenario: str | None = None) -> str:
     return ", ".join(f"{a.key} = {v!r}" for a, v in cell) + where
 
 
-def check_agents(exp: Experiment) -> None:
+def check_agent_specs(exp: Experiment) -> None:
     """``agent[<label>]`` must name an agent of the experiment; an agent's ``cells:`` must
     name swept keys and values of the scenarios it runs on; its ``env:`` must not set a swept
     env key (:func:`_check_agent_env`)."""
@@ -338,43 +340,75 @@ def check_agents(exp: Experiment) -> None:
 
 
 def _check_agent_env(exp: Experiment, agent: AgentSpec) -> None:
-    """Refuse an agent ``env:`` that sets a key a sweep varies on one of its scenarios.
+    """Refuse an agent ``env:`` that would change a swept env key in a cell the agent runs.
 
     The agent's env is merged after the cell's (it is that agent's own setting, e.g. the
-    velocity mode of the AM agents), so its value would run in every cell while the rows carry
-    the cell's value. The agent asked for its value explicitly, so neither may silently win.
-    In a randomized run the same holds for a ``randomization`` list in the agent's env that
-    draws the swept key again (the cell had dropped that range).
+    velocity mode of the AM agents, or an RL model's training env once
+    :func:`~agents.evaluation.experiment.with_training_envs` put it there), so a key of it
+    that a sweep varies would run the agent's value in every cell while the rows carry the
+    cell's. The agent asked for its value explicitly, so neither may silently win; an agent
+    that runs only in the cells of its own value (``cells:``) is fine. In a randomized run the
+    same holds for a ``randomization`` list in the agent's env that draws the swept key again
+    (the cell had dropped that range).
     """
     if not agent.env:
         return
-    ranges = agent.env.get("randomization") if exp.randomized else None
+    own = dict(leaves(agent.env))
+    ranges = own.get("randomization") if exp.randomized else None
     drawn = {r.get("key") for r in ranges if isinstance(r, dict)} if isinstance(ranges, list) else set()
     for scenario in (s for s in exp.scenarios if agent.runs_on(s)):
         for axis in (a for a in axes_for(exp, scenario) if a.target == "env"):
-            how = ("sets" if _sets_path(agent.env, axis.path) else
-                   "draws (randomization)" if axis.path in drawn else None)
-            if how is not None:
-                raise ConfigError(
-                    f"agents.{agent.name}.env: {how} {axis.path}, which sweep key {axis.key} varies (scenario "
-                    f"{scenario}); the agent's env would run its own value in every cell under the cell's label. "
-                    f"Remove {axis.path} from the agent's env (the cells set it; to run the agent at some of "
-                    f"the values only, give it cells: {{{axis.key}: [...]}})"
-                )
+            key = conflicting_key(agent, axis, own)
+            if key is None and axis.path not in drawn:
+                continue
+            how = f"sets {key} = {own[key]!r}" if key is not None else f"draws {axis.path} (randomization)"
+            cells_fix = only_cells_of(axis, key, own[key]) if key is not None else None
+            raise ConfigError(
+                f"agents.{agent.name}.env: {how}, but sweep key {axis.key} runs it at {list(values_run(agent, axis))} "
+                f"(scenario {scenario}); the agent's env would run its own value in those cells under the cell's "
+                f"label. Remove it from the agent's env (the cells set it)"
+                + (f", or run the agent only in the cells of its value ({cells_fix})" if cells_fix else "")
+            )
 
 
-def _sets_path(overrides: dict[str, Any], path: str) -> bool:
-    """Whether deep-merging ``overrides`` replaces the value at the dotted ``path``: it sets
-    the key itself, or a list or value on the way (lists are replaced whole, so
-    ``vehicles: [...]`` replaces ``vehicles.0.x_m``)."""
-    node: Any = overrides
-    for part in path.split("."):
-        if not isinstance(node, dict):
-            return True
-        if part not in node:
-            return False
-        node = node[part]
-    return True
+def leaves(tree: dict[str, Any], prefix: str = "") -> list[tuple[str, Any]]:
+    """(dotted path, value) of every non-mapping value of ``tree`` (a list is one value, as the
+    env's overrides replace lists whole)."""
+    out: list[tuple[str, Any]] = []
+    for key, value in tree.items():
+        path = f"{prefix}{key}"
+        out += leaves(value, f"{path}.") if isinstance(value, dict) else [(path, value)]
+    return out
+
+
+def overlapping(path: str, keys: dict[str, Any]) -> list[str]:
+    """The keys of ``keys`` that ``path`` sets or lies in (``vehicles`` and ``vehicles.0.x_m``)."""
+    return [k for k in keys if paths_overlap(path, k)]
+
+
+def values_run(agent: AgentSpec, axis: SweepAxis) -> tuple[Any, ...]:
+    """The values of ``axis`` in the cells ``agent`` runs (its ``cells:`` list of the key, else all)."""
+    return tuple(agent.cells.get(axis.key, axis.values))
+
+
+def conflicting_key(agent: AgentSpec, axis: SweepAxis, env: dict[str, Any]) -> str | None:
+    """The key of ``env`` (env overrides of ``agent`` as :func:`leaves`: dotted path -> value,
+    merged after the cell's) whose value ``axis`` changes in a cell the agent runs; None if
+    none. A key that the axis path lies in or inside conflicts whatever the values (one of the
+    two replaces the other's mapping or list); the key itself only at another value."""
+    values = {value_key(v) for v in values_run(agent, axis)}
+    for key in overlapping(axis.path, env):
+        if axis.path != key or values != {value_key(env[key])}:
+            return key
+    return None
+
+
+def only_cells_of(axis: SweepAxis, key: str, value: Any) -> str | None:
+    """The ``cells:`` entry that runs an agent only where ``axis`` agrees with its env's
+    ``key = value`` (None: no cell does)."""
+    if axis.path == key and value_key(value) in {value_key(v) for v in axis.values}:
+        return f"cells: {{{axis.key}: [{value!r}]}}"
+    return None
 
 
 def _check_cells(exp: Experiment, agent: AgentSpec) -> None:
