@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 
 import pytest
+import yaml
 
 from agents.evaluation.api import run_experiment
 from agents.evaluation.cli import main
@@ -41,3 +42,14 @@ def test_run_experiment_refuses_bad_arguments_naming_them(kwargs, message) -> No
     with pytest.raises(ConfigError) as exc:
         run_experiment(**kwargs)
     assert str(exc.value).startswith(message), exc.value
+
+
+def test_run_experiment_refuses_an_env_an_agent_cannot_drive_before_any_episode(tmp_path) -> None:
+    """PD commands accelerations: a velocity-mode run is refused up front, as by the CLI (the
+    API ran the episode, which failed at the agent's reset with another message)."""
+    exp = {"name": "pd-velocity", "scenarios": ["cut-in"], "agents": ["pd"], "episodes": 1,
+           "env": {"action": {"mode": "velocity"}}}
+    path = tmp_path / "pd-velocity.yaml"
+    path.write_text(yaml.safe_dump(exp), encoding="utf-8")
+    with pytest.raises(ConfigError, match=r"agent pd on cut-in: action.mode 'velocity', but pd commands acceleration"):
+        run_experiment(path)

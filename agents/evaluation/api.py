@@ -59,6 +59,10 @@ def run_experiment(
         raise ValueError(f"workers: {workers!r} is out of range; allowed: an integer >= 1")
     exp = experiment if isinstance(experiment, Experiment) else load_experiment(experiment)
     exp = with_training_envs(with_overrides(exp, scenarios, agents, episodes, seed, randomized, names=ARGUMENTS))
+    # the CLI's up-front checks: every config, what each agent can drive, the missing models
+    from agents.evaluation.cli import resolved_configs  # noqa: PLC0415 - imported when a run starts
+
+    resolved_configs(exp)
     tasks = tasks_of(exp, all_traces=traces)
     validate_tasks(tasks)  # a bad sweep cell is a ConfigError before any episode
     check_agents(tasks)  # so is an RL model that does not load or does not fit its env
