@@ -147,6 +147,27 @@ SLOW_CLEANUP = textwrap.dedent("""
 """)
 
 
+REWRAPPED = textwrap.dedent("""
+    import os, signal
+    from agents.evaluation.interrupts import Interrupted, interrupt_name, stop_on_signals
+    try:
+        with stop_on_signals():
+            try:
+                os.kill(os.getpid(), signal.SIGTERM)
+            except Interrupted:
+                raise KeyboardInterrupt from None  # what Ray does to it during ray.wait
+    except KeyboardInterrupt as exc:
+        print(type(exc).__name__, interrupt_name(exc))
+""")
+
+
+def test_a_sigterm_rewrapped_as_a_plain_keyboard_interrupt_is_still_named_sigterm() -> None:
+    """Under Ray a SIGTERM was reported as 'SIGINT: stopped' (the Interrupted had become a
+    plain KeyboardInterrupt, which carries no signal name)."""
+    out = subprocess.run([sys.executable, "-c", REWRAPPED], capture_output=True, text=True, timeout=60, check=True)
+    assert out.stdout.split() == ["KeyboardInterrupt", "SIGTERM"], out.stderr
+
+
 def test_second_signal_exits_at_once(tmp_path: Path) -> None:
     """Case 1: a second Ctrl-C during a slow clean-up ends the process immediately (130)."""
     proc = subprocess.Popen([sys.executable, "-c", SLOW_CLEANUP], cwd=ROOT, start_new_session=True,

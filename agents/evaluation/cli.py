@@ -29,7 +29,7 @@ from agents.evaluation.experiment import (
     with_overrides,
     with_training_envs,
 )
-from agents.evaluation.interrupts import EXIT_INTERRUPTED, stop_on_signals
+from agents.evaluation.interrupts import EXIT_INTERRUPTED, interrupt_name, stop_on_signals
 from av_mpc_env import SCENARIO_NAMES
 from av_mpc_env.config import ConfigError, deep_merge, to_dict
 from av_mpc_env.resources import yaml_stems
@@ -365,7 +365,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
                 bar.set_postfix_str(f"{result.task.scenario}/{result.task.agent.name}/seed{result.task.seed}", refresh=False)
                 bar.update()
     except KeyboardInterrupt as exc:
-        what = getattr(exc, "signal_name", "SIGINT")
+        what = interrupt_name(exc)
         kept = len(res.done_keys() & {t.key for t in tasks})  # from the file: a row may be in before the count
         saved = (f"{kept} of {len(tasks)} episodes are saved in {res.episodes_csv}" if kept else
                  f"no episode of {len(tasks)} had finished")

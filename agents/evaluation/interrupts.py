@@ -75,6 +75,20 @@ def kill_children() -> None:
             pass
 
 
+#: The signal the last :func:`stop_on_signals` block received (None: none yet).
+_received: str | None = None
+
+
+def interrupt_name(exc: KeyboardInterrupt) -> str:
+    """Which signal stopped the run: the :class:`Interrupted`'s own, else the one
+    :func:`stop_on_signals` received, else SIGINT (a Ctrl-C outside such a block).
+
+    Why not the exception alone: library code may turn the :class:`Interrupted` into a plain
+    ``KeyboardInterrupt`` (Ray does during ``ray.wait``), and a SIGTERM was reported as SIGINT.
+    """
+    return getattr(exc, "signal_name", None) or _received or "SIGINT"
+
+
 @contextmanager
 def stop_on_signals() -> Iterator[None]:
     """First SIGINT/SIGTERM -> :class:`Interrupted`; a second one -> immediate exit.
@@ -84,9 +98,11 @@ def stop_on_signals() -> Iterator[None]:
     after an interrupt the immediate-exit handler stays, since the process is on its way out
     (a second Ctrl-C during the clean-up must still end it at once).
     """
+    global _received
     if threading.current_thread() is not threading.main_thread():
         yield
         return
+    _received = None
     signals = (signal.SIGINT, signal.SIGTERM)
     previous = {s: signal.getsignal(s) for s in signals}
 
@@ -96,9 +112,11 @@ def stop_on_signals() -> Iterator[None]:
         os._exit(EXIT_INTERRUPTED)
 
     def first(signum, frame) -> None:
+        global _received
         for s in signals:
             signal.signal(s, hard_exit)
-        raise Interrupted(signal.Signals(signum).name)
+        _received = signal.Signals(signum).name
+        raise Interrupted(_received)
 
     for s in signals:
         signal.signal(s, first)
