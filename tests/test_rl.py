@@ -340,3 +340,11 @@ def test_a_model_trained_with_other_observation_settings_runs_or_is_refused_befo
     err = capsys.readouterr().err
     assert "was trained on observation space Box(-1.0, 1.0, (25,), float32) but the env gives" in err, err
     assert err.count("\n") == 1 and not (tmp_path / "r2").exists()
+
+
+def test_training_env_with_another_observation_type_is_refused_before_training(tmp_path: Path) -> None:
+    """make_training_env replaced it with kinematics without a word (and evaluation then
+    refused the model's recorded env)."""
+    with pytest.raises(ConfigError, match=r"env.observation.type: 'scene', but the RL agents observe 'kinematics'"):
+        rl.train("ppo", "cut-in", 10, 0, tmp_path, config={**TINY_PPO, "env": {"observation": {"type": "scene"}}})
+    assert not any(tmp_path.iterdir())

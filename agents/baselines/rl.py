@@ -274,6 +274,17 @@ def _check_agent_config(algo: str, agent_config: str) -> None:
                          f"train it with --algo {RL_AGENT_ALGOS[agent_config]} (got --algo {algo})")
 
 
+def _check_observation_type(env_overrides: dict[str, Any] | None) -> None:
+    """Refuse training-env overrides with another ``observation.type`` than the RL agents'
+    ``kinematics``: :func:`make_training_env` would replace it silently, and the evaluation
+    then refuses the model's recorded env (the runner gives the agent kinematics)."""
+    observation = (env_overrides or {}).get("observation")
+    given = observation.get("type", OBSERVATION_TYPE) if isinstance(observation, dict) else OBSERVATION_TYPE
+    if given != OBSERVATION_TYPE:
+        raise ConfigError(f"env.observation.type: {given!r}, but the RL agents observe {OBSERVATION_TYPE!r} "
+                          "(their policies read the kinematics vector); drop observation.type from the env overrides")
+
+
 def make_training_env(
     scenario: str,
     randomized: bool = True,
@@ -321,6 +332,7 @@ def train(
         config = deep_merge(load_agent_config(agent_config), config or {})
     cls = _algo_class(algo)
     cfg = load_rl_config(algo, config)
+    _check_observation_type(cfg.env)
     tc = cfg.train
     budget = tc.total_timesteps if steps is None else int(steps)
     if budget < 1:

@@ -219,10 +219,9 @@ class ModelFiles:
 def model_files(spec: AgentSpec, scenarios: Sequence[str]) -> tuple[list[Path], str | None]:
     """Files ``spec`` loads on ``scenarios`` (with JSON sidecars) and the rl:PATH zip, if any."""
     from agents.base import load_agent_config, make_agent  # noqa: PLC0415
+    from agents.baselines.rl import resolve_model_file, sidecar_path  # noqa: PLC0415
 
     if spec.agent.startswith("rl:"):
-        from agents.baselines.rl import resolve_model_file  # noqa: PLC0415
-
         zips = [resolve_model_file(spec.agent[3:])]
     else:
         # only agents configured with a model_dir (ppo, sac) read files: no controller is built
@@ -230,7 +229,7 @@ def model_files(spec: AgentSpec, scenarios: Sequence[str]) -> tuple[list[Path], 
             return [], None
         model_path = getattr(make_agent(spec.agent, spec.config), "model_path")  # noqa: B009 (not on Agent)
         zips = sorted({Path(model_path(s)) for s in scenarios if spec.runs_on(s)})
-    files = [p for z in zips for p in (z, z.with_suffix(".json")) if p.is_file()]
+    files = [p for z in zips for p in (z, sidecar_path(z)) if p.is_file()]
     return files, (zips[0].name if spec.agent.startswith("rl:") else None)
 
 
