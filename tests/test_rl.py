@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import re
+import tempfile
 from pathlib import Path
 
 import gymnasium as gym
@@ -251,9 +252,15 @@ def test_ppo_dr_trains_over_lag_ranges_and_is_found_by_name(tmp_path: Path) -> N
         agent.model_path("leader-braking")
 
 
-def test_training_takes_whole_rollouts_and_says_so(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_training_takes_whole_rollouts_and_says_so(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                                   monkeypatch: pytest.MonkeyPatch) -> None:
     """A budget of 100 steps trains one whole rollout (2 x 256): the note and the progress bar
-    say 512, as SB3 does (the bar counted to 512 of 100 without a word)."""
+    say 512, as SB3 does (the bar counted to 512 of 100 without a word). Training leaves nothing
+    in the temp folder (SB3's default logger made an empty ``SB3-<date>`` folder per run)."""
+    temp = tmp_path / "temp"
+    temp.mkdir()
+    monkeypatch.delenv("SB3_LOGDIR", raising=False)
+    monkeypatch.setattr(tempfile, "tempdir", str(temp))
     path = rl.train("ppo", "cut-in", 100, seed=0, out_dir=tmp_path, config=TINY_PPO, progress=True)
     meta = json.loads(rl.sidecar_path(path).read_text())
     assert meta["trained_timesteps"] == rl.trained_steps(rl.load_rl_config("ppo", TINY_PPO).train, 100) == 512
@@ -262,6 +269,7 @@ def test_training_takes_whole_rollouts_and_says_so(tmp_path: Path, capsys: pytes
     sac = {"train": {"n_envs": 3, "train_freq": 8, "learning_starts": 1000}}  # no update: fast
     meta = json.loads(rl.sidecar_path(rl.train("sac", "cut-in", 100, 0, tmp_path, config=sac)).read_text())
     assert meta["trained_timesteps"] == rl.trained_steps(rl.load_rl_config("sac", sac).train, 100) == 120
+    assert [p.name for p in temp.iterdir() if p.name.startswith("SB3-")] == []
 
 
 def test_rl_agent_runs_on_the_env_it_was_trained_on(velocity_model: Path, tmp_path: Path, capsys) -> None:

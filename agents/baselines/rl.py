@@ -350,6 +350,7 @@ def train(
     vec_env = _make_vec_env(scenario, randomized, cfg.env, tc.n_envs, cfg.domain_randomization)
     try:
         model = cls("MlpPolicy", vec_env, seed=seed, device=cfg.device, verbose=0, **tc.sb3_kwargs())
+        model.set_logger(_silent_logger())
         t0 = time.perf_counter()
         callback = _progress_callback(trained, f"{algo} {scenario}") if progress else None
         model.learn(total_timesteps=budget, callback=callback)
@@ -361,6 +362,14 @@ def train(
         vec_env.close()
     sidecar_path(zip_path).write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n", encoding="utf-8")
     return zip_path
+
+
+def _silent_logger() -> Any:
+    """An SB3 logger without outputs: with verbose 0 SB3's own one still creates an empty
+    ``/tmp/SB3-<date>`` folder per ``learn`` (one per training run left behind)."""
+    from stable_baselines3.common.logger import Logger  # noqa: PLC0415
+
+    return Logger(folder=None, output_formats=[])
 
 
 def _rollout_steps(tc: PPOTrainConfig | SACTrainConfig) -> int:
