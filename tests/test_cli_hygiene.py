@@ -52,6 +52,9 @@ def _write(path, text: str):
     [
         ("{agent: pd, env: {action: {mode: velocity}}}", r"agent pd on cut-in: action.mode 'velocity', but pd commands acceleration"),
         ("{agent: idm, env: {observation: {type: kinematics}}}", r"env observation.type 'kinematics' would be replaced"),
+        ("{agent: idm, env: {metrics: {trace: true}}}", r"agent idm on cut-in: env metrics.trace would be replaced "
+         r"\(the runner keeps the traces of the plotted seeds, trace_seeds:, or of every episode with --all-traces\); "
+         r"drop metrics.trace"),
         ("{agent: idm, label: '..'}", r"label '\.\.' cannot name a folder"),
         ("{agent: idm, scenarios: [stop-line]}", r"experiment 'x' has no episode"),
     ],

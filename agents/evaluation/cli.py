@@ -239,8 +239,9 @@ def resolved_configs(exp: Experiment, run: tuple[str, ...] | None = None,
 def check_agent_env(exp: Experiment, spec: Any, agent: Any, scenario_configs: dict[str, dict[str, Any]]) -> None:
     """Refuse, before any episode, an env the agent cannot drive or a setting the runner would
     override: an action mode the agent does not command (``action_modes``: the speed-shaping
-    agents and PD plan accelerations) and an ``observation.type`` other than the agent's own
-    (the runner always gives an agent the observation it reads). Every sweep cell the agent
+    agents and PD plan accelerations), an ``observation.type`` other than the agent's own
+    (the runner always gives an agent the observation it reads) and ``metrics.trace`` (the
+    runner sets it per episode: the plotted seeds or ``--all-traces``). Every sweep cell the agent
     runs in is checked (a swept ``env.action.mode`` or ``env.observation.type``), not only
     the scenario's base config.
 
@@ -275,6 +276,13 @@ def check_agent_env(exp: Experiment, spec: Any, agent: Any, scenario_configs: di
                 raise ConfigError(
                     f"{where}: env observation.type {obs!r} would be replaced by the agent's own "
                     f"({own_obs!r}: the runner gives every agent the observation it reads); {fix}"
+                )
+            if _setting(env, "metrics", "trace") is not None:
+                key = sweep.swept_key(cell, "metrics.trace")
+                raise ConfigError(
+                    f"{where}: env metrics.trace would be replaced (the runner keeps the traces of the "
+                    f"plotted seeds, trace_seeds:, or of every episode with --all-traces); "
+                    f"{f'do not sweep {key}' if key else 'drop metrics.trace'}"
                 )
 
 
