@@ -83,6 +83,25 @@ def test_modelled_tau_from_the_agent_config_or_the_scenario(tmp_path: Path) -> N
     assert _modelled_tau(res, "cut-in", "mpc", {"sweep.agent.actuator_tau_s": 1.0}) == 1.0
     assert _modelled_tau(res, "cut-in", "mpc", {"sweep.agent[other].actuator_tau_s": 1.0}) == 0.4
     assert _modelled_tau(res, "cut-in", "mpc", {"sweep.agent.actuator_tau_s": 0.0}) == 0.6  # 0: no lag model
+    # two swept keys of one lag: the older actuator_tau_s wins, as in the agent (the figure took the first column)
+    both = {"sweep.agent.actuator.tau_s": 0.9, "sweep.agent.actuator_tau_s": 0.7}
+    assert _modelled_tau(res, "cut-in", "mpc", both) == 0.7
+    assert _modelled_tau(res, "cut-in", "mpc", dict(reversed(both.items()))) == 0.7
+    assert _modelled_tau(res, "cut-in", "am", {"sweep.agent.actuator.model": "none"}) == 0.6
+    (tmp_path / "config" / "agent-ss0.yaml").write_text("actuator_tau_s: 0\nactuator: {model: first_order, tau_s: 0.5}\n")
+    (tmp_path / "config" / "agent-ss-none.yaml").write_text("actuator_tau_s: 0.4\nactuator: {model: none}\n")
+    assert _modelled_tau(res, "cut-in", "ss0", {}) == 0.6  # actuator_tau_s 0 is no lag (the figure said 0.5)
+    assert _modelled_tau(res, "cut-in", "ss-none", {}) == 0.6  # model none: no lag, whatever actuator_tau_s
+    # the same rule as the agent's own config (SpeedShapingConfig.actuator_model)
+    from agents.evaluation.sweep_figures import _lag_model_s
+    from agents.speed_shaping.config import SpeedShapingConfig
+    from av_mpc_env.config import deep_merge, from_dict
+
+    for cfg in ({"actuator_tau_s": 0.0}, {"actuator_tau_s": 0.4, "actuator": {"model": "none"}}, {"actuator_tau_s": 0.7},
+                {"actuator": {"tau_s": 0.9}}, {"actuator": {"model": "identified", "tau_s": 0.3}}, {}):
+        model = from_dict(SpeedShapingConfig, cfg, "x").actuator_model
+        saved = deep_merge({"actuator": {"model": "first_order", "tau_s": 0.5}}, cfg)  # the shipped defaults
+        assert _lag_model_s(saved) == (None if model.model == "none" else model.tau_s), cfg
 
 
 def _rows(taus: list[tuple[float, float]]) -> list[dict]:

@@ -19,14 +19,16 @@ is ``0``, 1.0 is ``1``), unlike the time-series figures, which name a cell by it
 become ``_`` (:func:`~agents.evaluation.results.safe_name`). Existing results folders link
 their figures by these names, so they are kept.
 
-The *modelled* tau of an agent is the lag its config assumes: a swept agent key ending in
-``tau_s`` (``agent.actuator_tau_s``, ``agent[label].actuator.tau_s``), else its resolved
-config (``actuator_tau_s`` of the speed-shaping agents, ``actuator.tau_s`` of the AM agents),
-else - for agents without a lag model (IDM, PD, RL, ``actuator.model: none``) - the
+The *modelled* tau of an agent is the lag its config assumes in the cell: its saved config
+with the cell's swept agent keys of the lag model applied (``agent.actuator_tau_s``,
+``agent[label].actuator.tau_s``, ``agent.actuator.model``), read by the agents' own rule
+(``actuator_tau_s`` of the speed-shaping agents and PD wins over ``actuator.tau_s`` when set;
+``actuator.model: none`` is no lag model), else - for agents without a lag model (IDM, RL,
+``actuator.model: none``) - the
 scenario's configured (nominal) tau, the lag their design or training saw. A modelled tau of
 0 (``actuator_tau_s: 0``, the speed-shaping agents' "no lag inversion"), configured or swept,
 is no lag model either: such cells are plotted against the nominal tau too (a ratio against 0
-does not exist). An agent whose modelled tau is swept gets one curve per modelled value
+does not exist). An agent whose lag model is swept gets one curve per modelled value
 (legend ``<agent>, modelled tau <value> s``): its cells are different designs that share
 ratios (true and modelled tau both 0.5 or both 1.0 are ratio 1). Agents with
 ``actuator.model: identified`` fit the lag at reset; their ratio is against the nominal tau
@@ -49,7 +51,8 @@ import numpy as np
 
 from agents.evaluation.figures import drawn_or_kept
 from agents.evaluation.results import ResultsDir, safe_name
-from agents.evaluation.sweep import COLUMN_PREFIX
+from agents.evaluation.sweep import COLUMN_PREFIX, override_at, parse_axes
+from av_mpc_env.config import deep_merge
 from av_mpc_env.env_config import EgoConfig
 
 TRUE_TAU = COLUMN_PREFIX + "env.ego.actuator.tau_s"
@@ -94,36 +97,43 @@ def summarize_cells(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
 def _modelled_tau(res: ResultsDir, scenario: str, agent: str, cell: dict[str, Any]) -> float:
     """The lag ``agent`` assumes in ``cell`` (see the module doc); the scenario's nominal tau
     when it has no lag model, a modelled tau of 0 (no lag inversion) included."""
-    tau = _swept_tau(agent, cell)
-    if tau is None:
-        tau = _configured_tau(res.saved_config(f"agent-{agent}"))
-    if tau is not None and tau > 0:
+    tau = _lag_model_s(_cell_agent_config(res, agent, cell)[0])
+    if tau is not None:
         return tau
     scen = res.saved_config(f"scenario-{scenario}")
     return float(scen.get("ego", {}).get("actuator", {}).get("tau_s", EgoConfig().actuator.tau_s))
 
 
-def _swept_tau(agent: str, cell: dict[str, Any]) -> float | None:
-    """The cell's value of a swept agent key ending in ``tau_s`` that applies to ``agent``."""
+def _cell_agent_config(res: ResultsDir, agent: str, cell: dict[str, Any]) -> tuple[dict[str, Any], bool]:
+    """``agent``'s saved config with the cell's swept agent keys of its lag model applied (as
+    the runner applies them), and whether a swept key sets it."""
+    cfg = res.saved_config(f"agent-{agent}")
+    swept = False
     for col, value in cell.items():
-        if col.startswith(COLUMN_PREFIX + "agent") and col.endswith("tau_s") and value is not None:
-            label = col[len(COLUMN_PREFIX + "agent"):].split("]")[0].lstrip("[") if "[" in col else None
-            if label is None or label == agent:
-                return float(value)
-    return None
+        if not col.startswith(COLUMN_PREFIX + "agent") or value is None:
+            continue
+        (axis,) = parse_axes({col[len(COLUMN_PREFIX):]: [value]})
+        if axis.agent_label in (None, agent) and axis.path.split(".")[0] in ("actuator", "actuator_tau_s"):
+            cfg = deep_merge(cfg, override_at(cfg, axis.path, value))
+            swept = True
+    return cfg, swept
 
 
-def _configured_tau(cfg: dict[str, Any]) -> float | None:
-    """The lag an agent's resolved config models (``actuator_tau_s``, or ``actuator.tau_s`` of
-    a first-order or identified actuator model); None without one."""
-    actuator = cfg.get("actuator")
-    if not isinstance(actuator, dict):
-        actuator = {}
-    if isinstance(cfg.get("actuator_tau_s"), (int, float)) and cfg["actuator_tau_s"] > 0:
-        return float(cfg["actuator_tau_s"])
-    if actuator.get("model") in ("first_order", "identified") and actuator.get("tau_s"):
-        return float(actuator["tau_s"])
-    return None
+def _lag_model_s(cfg: dict[str, Any]) -> float | None:
+    """The lag [s] an agent's config models, by the agents' own rule
+    (``SpeedShapingConfig.actuator_model``, PD's ``actuator_tau_s``, the AM ``actuator``): the
+    older ``actuator_tau_s`` wins over ``actuator.tau_s`` when set; None for no lag model
+    (``actuator.model: none``, a tau of 0, or no such keys: IDM, RL)."""
+    section = cfg.get("actuator")
+    actuator: dict[str, Any] = section if isinstance(section, dict) else {}
+    tau = cfg.get("actuator_tau_s")
+    if tau is None:
+        tau = actuator.get("tau_s")
+    if actuator.get("model", "first_order") not in ("first_order", "identified"):
+        return None
+    if isinstance(tau, bool) or not isinstance(tau, (int, float)) or not tau > 0:
+        return None
+    return float(tau)
 
 
 def write_sweep_outputs(res: ResultsDir, rows: list[dict[str, Any]], figures: bool = True) -> tuple[list[str], list[Path]]:
@@ -267,8 +277,9 @@ def _curves(res: ResultsDir, scenario: str, sel: list[dict[str, Any]]) -> dict[s
     for c in sel:
         if c[TRUE_TAU] is None:
             continue
-        swept = _swept_tau(c["agent"], c)
-        name = c["agent"] if swept is None else f"{c['agent']}, modelled tau {swept:g} s" + (
-            " (no lag model: vs the nominal)" if swept <= 0 else "")
+        cfg, swept = _cell_agent_config(res, c["agent"], c)
+        tau = _lag_model_s(cfg)
+        name = c["agent"] if not swept else f"{c['agent']}, modelled tau {tau or 0.0:g} s" + (
+            " (no lag model: vs the nominal)" if tau is None else "")
         out.setdefault(name, []).append((c[TRUE_TAU] / _modelled_tau(res, scenario, c["agent"], c), c))
     return {name: sorted(pts, key=lambda p: p[0]) for name, pts in out.items()}  # by the ratio only, not the cells
