@@ -159,6 +159,8 @@ def test_damaged_or_other_algorithm_models_are_one_line_before_the_results_folde
     sac_as_ppo = _copy_model(sac_model, tmp_path / "sac_as_ppo.zip", sidecar=ppo_side)
     _copy_model(ppo_model, tmp_path / "models" / "ppo-cut-in-seed0.zip", 1000)  # named ppo: damaged
     _copy_model(sac_model, tmp_path / "models" / "ppo-leader-braking-seed0.zip")  # named ppo: a SAC model
+    other_algo = _copy_model(ppo_model, tmp_path / "dqn.zip", sidecar=ppo_side)
+    rl.sidecar_path(other_algo).write_text(json.dumps({**json.loads(ppo_side.read_text()), "algo": "dqn"}))
     monkeypatch.chdir(tmp_path)  # ppo's model_dir "models" is looked up in the working directory first
     cases = [
         ("cut-in", f"rl:{trunc}", rf"{trunc}: the file is damaged or not a stable-baselines3 PPO model \(ppo: "
@@ -169,6 +171,8 @@ def test_damaged_or_other_algorithm_models_are_one_line_before_the_results_folde
                           r"av-mpc train --algo ppo --scenario cut-in --seed 0 --out models"),
         ("leader-braking", "ppo", r"models/ppo-leader-braking-seed0\.zip is a SAC model, not a PPO one "
                                   r"\(agent ppo loads PPO models\)"),
+        ("cut-in", f"rl:{other_algo}", rf"{rl.sidecar_path(other_algo)}: algo 'dqn' is not one of ppo, sac; the "
+                                       r"sidecar is damaged"),  # it said "unknown RL algorithm 'dqn'", no file
     ]
     for scenario, agent, message in cases:
         out = tmp_path / "run"

@@ -562,6 +562,9 @@ def load_rl_agent(path: str | Path, config: dict[str, Any] | None = None) -> RLA
     zip_path = resolve_model_file(path)
     meta = _read_sidecar(zip_path)
     stated = meta.get("algo")
+    if stated is not None and (not isinstance(stated, str) or stated.lower() not in ALGOS):
+        raise ValueError(f"{sidecar_path(zip_path)}: algo {stated!r} is not one of {', '.join(ALGOS)}; the sidecar "
+                         "is damaged or of another library: train the model again (`av-mpc train` prints the path)")
     model, algo = _load_model(zip_path, stated, cfg.device, f"its sidecar {sidecar_path(zip_path).name} says {stated}",
                               "train it again (`av-mpc train` prints the path)")
     return RLAgent(model, zip_path, algo, meta, name=f"rl:{path}")
