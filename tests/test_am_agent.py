@@ -24,6 +24,8 @@ from tests.helpers import run_agent
         ({"cost": {"speeed": 1.0}}, "speeed"),
         ({"horizon": 1}, "horizon"),
         ({"obstacles": {"max_count": "six"}}, "obstacles.max_count"),
+        # solver cvxpy solves with Clarabel: another backend was accepted and silently not used
+        ({"iteration": {"solver": "cvxpy", "backend": "dense"}}, "iteration.backend: 'dense' needs iteration.solver 'fast'"),
     ],
 )
 def test_bad_config_names_the_key(data, key):
@@ -382,3 +384,56 @@ def test_agent_stats_report_the_mpc_counters():
     agent.mpc._qp_fallbacks0 -= 2  # as if two QPs of this episode had fallen back
     s = agent.stats()
     assert (s.lane_change_starts, s.lane_change_taken, s.qp_backend_fallbacks) == (3, 1, 2)
+
+
+def test_a_decision_period_that_is_not_whole_model_steps_is_refused():
+    """At 25 Hz each 0.04 s decision was planned as one 0.1 s model step, without a word."""
+    gym = pytest.importorskip("gymnasium")
+    import av_mpc_env  # noqa: F401  (registers the scenarios)
+
+    env = gym.make("av_mpc_env/leader-braking-v0", config={"observation": {"type": "scene"}, "policy_frequency": 25})
+    _, info = env.reset(seed=0)
+    agent = make_agent("am-mpc-no-actuator")
+    with pytest.raises(ValueError, match=r"am-mpc-no-actuator: the env decides every 0\.04 s \(policy_frequency\), not a "
+                                         r"whole number of the model's dt_s 0\.1 s steps; set the agent's dt_s"):
+        agent.reset(env.observation_space, env.action_space, info)
+
+
+def test_dead_time_history_is_in_model_steps_when_a_decision_spans_several():
+    """At 5 Hz a command is held for 2 model steps: a 0.2 s dead time (2 steps) is the last
+    command twice (the history held one entry per decision and read it as model steps)."""
+    gym = pytest.importorskip("gymnasium")
+    import av_mpc_env  # noqa: F401
+
+    env = gym.make("av_mpc_env/leader-braking-v0", config={"observation": {"type": "scene"}, "policy_frequency": 5})
+    obs, info = env.reset(seed=0)
+    agent = make_agent("am-mpc", {"actuator": {"model": "first_order", "tau_s": 0.5, "dead_time_s": 0.2}})
+    agent.reset(env.observation_space, env.action_space, info)
+    assert agent.decision_steps == 2 and agent.model.delay_steps == 2
+    obs, *_ = env.step(agent.act(obs))
+    first = float(agent.last_plan.v_c[0])
+    agent.act(obs)
+    np.testing.assert_array_equal(agent.last_instance.past_commands, [first, first])
+
+
+def test_a_failed_identification_plans_with_the_configured_lag():
+    """The lag identified on the previous env stayed (with ``actuator_identified`` False)."""
+    gym = pytest.importorskip("gymnasium")
+    import av_mpc_env  # noqa: F401
+
+    env = gym.make("av_mpc_env/leader-braking-v0", config={"observation": {"type": "scene"}, "ego": {"actuator": {"tau_s": 0.2}}})
+    _, info = env.reset(seed=0)
+    agent = make_agent("am-mpc")  # identified; configured tau_s 0.5
+    agent.reset(env.observation_space, env.action_space, info)
+    assert agent.stats().actuator_identified and agent.stats().actuator_tau_s == pytest.approx(0.2, rel=0.05)
+    broken = dict(info, env_id="av_mpc_env/no-such-scenario-v0")  # an env that cannot be copied
+    with pytest.warns(RuntimeWarning, match=r"am-mpc: actuator identification on av_mpc_env/no-such-scenario-v0 failed "
+                                            r"\(NameNotFound.*planning with the configured tau_s 0\.5 s"):
+        agent.reset(env.observation_space, env.action_space, broken)
+    s = agent.stats()
+    assert not s.actuator_identified and s.actuator_tau_s == 0.5
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the same env is not tried (and warned about) again
+        agent.reset(env.observation_space, env.action_space, broken)

@@ -41,13 +41,20 @@ Actuator identification (``actuator.model: identified``): at the first :meth:`re
 builds a copy of the env — id from ``sysid.env_id`` or ``info["env_id"]``, overrides from
 ``sysid.env_config`` or ``info["env_config"]`` — and fits tau and the dead time to a step
 response (:mod:`agents.am_mpc.sysid`), again whenever the env id or overrides change. Without an
-env id it uses ``actuator.tau_s`` and reports ``actuator_identified`` False in :meth:`stats`;
-:meth:`identify` can also be called explicitly.
+env id, or when the identification fails (a RuntimeWarning says why, once per env), it uses
+``actuator.tau_s`` and ``dead_time_s`` - not a lag identified on an earlier env - and reports
+``actuator_identified`` False in :meth:`stats`; :meth:`identify` can also be called explicitly.
+
+Decision period: the env's (``info["dt_s"]``, 1 / ``policy_frequency``) must be a whole number
+of model steps ``dt_s`` (a ValueError at :meth:`reset` otherwise: a 0.04 s decision was planned
+as one 0.1 s step); over a decision of k steps the plan is shifted by k and the dead-time
+history holds the issued command k times.
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 from collections import deque
 from typing import Any
 
@@ -99,22 +106,44 @@ class AMAgent:
         self.mpc = None  # the layers depend on alpha and the delay: rebuild once
         return fit
 
+    def _use_configured_actuator(self) -> None:
+        """Back to the configured ``tau_s`` and dead time (not a lag identified on another env)."""
+        if self.fit is not None:
+            self.fit = None
+            self.model = MotionModel(self.config)
+            self.mpc = None  # rebuilt at this reset (the layers are cached per model)
+
+    def _decision_steps(self, dt_s: float) -> int:
+        """Model steps per decision of an env deciding every ``dt_s``; a ValueError unless that is
+        a whole number (the plan is shifted and the dead-time commands are held in model steps)."""
+        k = nearest_steps(dt_s, self.config.dt_s)
+        if k < 1 or abs(dt_s - k * self.config.dt_s) > 1e-9 * max(dt_s, 1.0):
+            raise ValueError(
+                f"{self.name}: the env decides every {dt_s:g} s (policy_frequency), not a whole number of the "
+                f"model's dt_s {self.config.dt_s:g} s steps; set the agent's dt_s to {dt_s:g} s or a whole "
+                f"fraction of it, or the env's policy_frequency to {1.0 / self.config.dt_s:g} Hz divided by a whole "
+                "number"
+            )
+        return k
+
     def reset(self, observation_space: gym.Space, action_space: gym.Space, info: dict) -> None:
         require_scene_space(observation_space, self.name)
         self.scale = action_scale_for(action_space, info)
-        dt = float(info.get("dt_s", self.config.dt_s))
-        self.decision_steps = max(1, nearest_steps(dt, self.config.dt_s))
+        self.decision_steps = self._decision_steps(float(info.get("dt_s", self.config.dt_s)))
         if self.config.actuator.model == "identified":
             env_id = self.config.sysid.env_id or info.get("env_id")
             env_config = self.config.sysid.env_config or info.get("env_config")
             key = (env_id, repr(env_config))
             # identify once per env (id + config); a new env (e.g. another tau) is re-identified
             if env_id and key != self._identified_for:
+                self._identified_for = key  # a failure is not retried at every reset
                 try:
                     self.identify(env_id, env_config)
-                    self._identified_for = key
-                except Exception:  # noqa: BLE001 - best effort; keep the configured tau
-                    self.fit = None
+                except Exception as exc:  # noqa: BLE001 - best effort: the configured lag, said once
+                    self._use_configured_actuator()
+                    warnings.warn(f"{self.name}: actuator identification on {env_id} failed "
+                                  f"({type(exc).__name__}: {exc}); planning with the configured tau_s "
+                                  f"{self.config.actuator.tau_s:g} s", RuntimeWarning, stacklevel=2)
         if self.mpc is None:
             self.mpc = RecedingHorizonMPC(self.model)
             # Warm-up solve: Clarabel's first solve allocates and factorizes symbolically
@@ -157,9 +186,14 @@ class AMAgent:
         """The shared emergency brake; the issued command is remembered for the dead time."""
         assert self.scale is not None, "act() checks reset() was called"
         lon = EmergencyBrake.longitudinal(self.scale)
-        self._issued.append(lon if self.scale.mode == "velocity" else max(0.0, view.ego("speed_mps") + lon * self.model.dt))
+        self._remember(lon if self.scale.mode == "velocity" else max(0.0, view.ego("speed_mps") + lon * self.model.dt))
         self._last_planned = math.nan  # the command step is not charged for leaving an emergency
         return self.emergency.action(view, self.scale)
+
+    def _remember(self, command_mps: float) -> None:
+        """The speed command issued now, once per model step it is held (the dead-time
+        history of the next instances is in model steps)."""
+        self._issued.extend([command_mps] * self.decision_steps)
 
     def _action(self, view: SceneView, plan: Plan | None) -> np.ndarray:
         scale, lim, dt = self.scale, self.model.limits, self.model.dt
@@ -172,7 +206,7 @@ class AMAgent:
             lon = float(plan.v_c[0])
         else:
             lon = float(np.clip((plan.v[1] - plan.v[0]) / dt, lim.a_min_mps2, lim.a_max_mps2))
-        self._issued.append(float(plan.v_c[0]))
+        self._remember(float(plan.v_c[0]))
         self._last_planned = float(plan.v_c[0])
         if not scale.lateral:
             return scale.to_action(lon)

@@ -201,6 +201,12 @@ class AMConfig:
     safety: SafetyConfig = field(default_factory=SafetyConfig)
 
     def validate(self, where: str) -> None:
+        it = self.iteration
+        if it.solver == "cvxpy" and it.backend != "clarabel":  # CvxpyQP solves with Clarabel only
+            raise ConfigError(
+                f"{where}.iteration.backend: {it.backend!r} needs iteration.solver 'fast' "
+                "(solver 'cvxpy' calls problem.solve with Clarabel); allowed with cvxpy: 'clarabel'"
+            )
         if self.actuator.dead_time_s >= self.horizon * self.dt_s:
             raise ConfigError(f"{where}.actuator.dead_time_s: must be shorter than the horizon")
         if self.slack_structure == "per_block" and self.slack_blocks > self.horizon:
