@@ -17,7 +17,10 @@
    (``--slacks``: per_step, the paper's; per_family, one slack per constraint family) side by
    side in one run, interleaved per instance: AM and joint median time per MPC step, the
    speed-up, the cost gap, and the same-optimum check against Clarabel with the same slack
-   structure (final J within 1e-6 relative, or max |du| <= 1e-4 over v_c and theta_dd).
+   structure (final J within 1e-6 relative, or max |du| <= 1e-4 over v_c and theta_dd): the
+   share of the instances Clarabel solved, a failure of the backend counting as another
+   optimum; instances Clarabel failed on have no reference and are left out (the table says
+   how many).
    "lib": the time inside the solver library's own calls (Clarabel's, PIQP's or DAQP's
    update and solve, compiled code) per MPC step, median: the step with the condensing and
    every line of Python around the QPs compiled away would cost at least this.
@@ -168,12 +171,21 @@ def solve_combos(problems: list[dict], init: str, combos: dict[str, tuple[str, s
 
 def same_optimum(rows: list[dict], reference: list[dict]) -> dict[str, float]:
     """Share of instances where AM (joint) reaches the reference's optimum: final J within
-    1e-6 relative (floor 1), or max |du| <= 1e-4 over (v_c, theta_dd)."""
+    1e-6 relative (floor 1), or max |du| <= 1e-4 over (v_c, theta_dd).
+
+    The share is over the instances the reference solved: where the reference failed there is
+    no optimum to compare with (left out; NaN if it failed on all). A failure of ``rows`` on
+    an instance the reference solved counts as a different optimum (skipping it would report
+    a backend that fails on 9 of 10 instances as agreeing on 100 %).
+    """
     out = {}
     for name in ("am", "joint"):
         same = []
         for r, ref in zip(rows, reference):
-            if not (r[f"{name}_ok"] and ref[f"{name}_ok"]):
+            if not ref[f"{name}_ok"]:
+                continue
+            if not r[f"{name}_ok"]:
+                same.append(False)
                 continue
             dj = abs(r[f"{name}_cost"] - ref[f"{name}_cost"]) / max(abs(ref[f"{name}_cost"]), 1.0)
             du = float(np.max(np.abs(r[f"{name}_u"] - ref[f"{name}_u"])))
@@ -280,7 +292,8 @@ def print_summary(key: str, s: dict) -> None:
 def print_table(report: dict, init: str, trust: float | None, combos: dict) -> None:
     """Every backend and slack structure side by side (same run, same instances)."""
     base = init if trust is None else f"{init}, joint velocity trust {trust:g} m/s"
-    print(f"\n== side by side, init {base}: median ms per MPC step; same = same optimum as Clarabel")
+    print(f"\n== side by side, init {base}: median ms per MPC step; same = same optimum as Clarabel "
+          f"(share of the instances Clarabel solved; a failure counts as not the same)")
     print(f"{'backend / slack':<28s}{'AM ms':>8s}{'joint ms':>9s}{'joint/AM':>9s}{'AM QP ms':>9s}{'jt QP ms':>9s}"
           f"{'AM QPs':>7s}{'jt QPs':>7s}{'<=1 %':>7s}{'AM same':>8s}{'jt same':>8s}{'AM lib ms':>10s}{'lib jt/AM':>10s}")
     for label in combos:
@@ -292,6 +305,11 @@ def print_table(report: dict, init: str, trust: float | None, combos: dict) -> N
               f"{100 * s['cost_gap_am_vs_joint']['share_within_1pct_or_better']:6.0f}%"
               f"{100 * same['am']:7.0f}%{100 * same['joint']:7.0f}%"
               f"{s['am']['native_ms_median']:10.2f}{s['speedup_native_median']:10.2f}")
+    for slack in dict.fromkeys(sl for _b, sl in combos.values()):
+        ref = report[f"{base}, clarabel / {slack}"]
+        if ref["am"]["failures"] or ref["joint"]["failures"]:  # no reference optimum there
+            print(f"  Clarabel / {slack} failed on {ref['am']['failures']} (AM) and {ref['joint']['failures']} (joint) "
+                  f"of {ref['instances']} instances: left out of that slack structure's same columns")
 
 
 def main() -> None:

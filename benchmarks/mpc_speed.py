@@ -15,7 +15,8 @@ the 7 s horizon. Methods:
 Methods run interleaved per instance, so machine load affects all of them alike. Ratios are to
 ``fast/clarabel`` (the Clarabel step) measured in the same run. Same-optimum check against
 CVXPY's ``problem.solve`` (Clarabel): ``max|du|`` [m/s^3], ``max rel dJ`` (|dJ| / max(|J|, 1)),
-and ``same``: the share of instances with |du| <= 1e-4 max(|u_ref|, 1) or rel dJ <= 1e-6.
+and ``same``: the share of instances with |du| <= 1e-4 max(|u_ref|, 1) or rel dJ <= 1e-6. A
+failed solve is ``inf`` in both max columns and not the same optimum.
 Usage::
 
     python benchmarks/mpc_speed.py [--steps 30 50 100] [--instances 300] [--rebuild 15]
@@ -75,6 +76,15 @@ def qp_args(mpc: SpeedShapingMPC, obs) -> tuple:
     v0, a0 = max(float(obs["ego"][3]), 0.0), float(obs["ego"][4])
     x0 = np.array([0.0, v0, max(a0, -v0 / mpc.dt_h)])
     return x0, np.vstack([ref.d_t, ref.v_t, ref.a_t]), ref.d_bar[1:], ref.v_bar[1:]
+
+
+def solution_error(u: np.ndarray, objective: float, ref_u: np.ndarray, ref_j: float) -> tuple[float, float, bool]:
+    """(max |u - u_ref|, |J - J_ref| / max(|J_ref|, 1), same optimum) of one solve against the
+    CVXPY optimum. A failed solve (a NaN plan, J = inf) is inf on both: ``max(e, nan)`` keeps
+    ``e``, so a NaN would leave the ``max|du|`` column as if the failure had not happened."""
+    e_u = float(np.max(np.abs(u - ref_u))) if np.all(np.isfinite(u)) else np.inf
+    e_j = abs(objective - ref_j) / max(abs(ref_j), 1.0) if np.isfinite(objective) else np.inf
+    return e_u, e_j, bool(e_u <= 1e-4 * max(float(np.max(np.abs(ref_u))), 1.0) or e_j <= 1e-6)
 
 
 def bench_n(n_steps: int, instances: list, reset_args: tuple, n_rebuild: int) -> list[tuple[str, list[float], float, float, float]]:
@@ -143,10 +153,9 @@ def bench_n(n_steps: int, instances: list, reset_args: tuple, n_rebuild: int) ->
             out = fn(i)
             times[name].append(1e3 * (time.perf_counter() - t0))
             if out is not None:
-                e_u = float(np.max(np.abs(out[0] - ref_u[i])))
-                e_j = abs(out[1] - ref_j[i]) / max(abs(ref_j[i]), 1.0)
+                e_u, e_j, is_same = solution_error(out[0], out[1], ref_u[i], ref_j[i])
                 du[name], dj[name] = max(du[name], e_u), max(dj[name], e_j)
-                same[name] += int(e_u <= 1e-4 * max(float(np.max(np.abs(ref_u[i]))), 1.0) or e_j <= 1e-6)
+                same[name] += int(is_same)
     n = len(args)
     rows = []
     for k in methods:
