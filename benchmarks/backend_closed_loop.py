@@ -19,6 +19,8 @@ episodes that agree to 1e-4, and the seeds the interval would need to be narrowe
 With ``--results DIR`` the episodes are written to the results folder DIR as they finish (the
 ``av-mpc evaluate`` machinery), and a rerun with the same arguments resumes it: for runs of an
 hour or more.
+
+Exit status: 0 on PASS, 1 on FAIL (so a script or CI job sees the verdict).
 """
 
 from __future__ import annotations
@@ -63,6 +65,10 @@ KEY_METRICS = {
     "return": 1.0,
     "solver_failures": 1.0,
 }
+
+
+#: Exit status of a check that failed (0: passed).
+EXIT_FAIL = 1
 
 
 def backend_config(agent: str, backend: str) -> dict:
@@ -132,7 +138,8 @@ def run_in_folder(exp: Experiment, out: Path, workers: int):
     return pd.read_csv(out / "episodes.csv")
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
+    """Run both, print the comparison; the exit status: 0 on PASS, :data:`EXIT_FAIL` on FAIL."""
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--agent", default="speed-shaping-mpc", help="agent whose backend is swapped")
     parser.add_argument("--experiment", default="benchmark", help="experiment giving the env config")
@@ -147,7 +154,7 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=None, help="write the episodes of both as CSV")
     parser.add_argument("--results", type=Path, default=None,
                         help="run into this results folder, incrementally; the same command again resumes it")
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     exp = with_overrides(load_experiment(args.experiment), scenarios=args.scenario, episodes=args.episodes,
                          seed=args.seed, randomized=True)
     agents = tuple(AgentSpec(agent=args.agent, label=label,
@@ -174,7 +181,8 @@ def main() -> None:
         df.to_csv(args.out, index=False)
         print(f"wrote {args.out}")
     print(json.dumps({"ok": bool(ok), "episodes": len(df), "wall_s": round(wall, 1)}))
+    return 0 if ok else EXIT_FAIL
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

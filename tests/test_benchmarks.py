@@ -1,6 +1,7 @@
 """Every script in benchmarks/ starts: its imports resolve and ``--help`` explains it (the
 timings themselves are not tests: the machine is shared; see README "Benchmarks"). The
-same-optimum shares they print are computed from fabricated rows here (no benchmark runs)."""
+verdicts and same-optimum shares they print are computed from fabricated rows here (no
+benchmark runs)."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ from pathlib import Path
 from types import ModuleType
 
 import numpy as np
+import pandas as pd
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -37,6 +39,31 @@ def script(name: str) -> ModuleType:
     if str(BENCHMARKS) not in sys.path:
         sys.path.insert(0, str(BENCHMARKS))
     return importlib.import_module(name)
+
+
+def _closed_loop_rows(candidate_gap: np.ndarray) -> pd.DataFrame:
+    """Episode rows of Clarabel and dense+clarabel on 4 stop-line seeds; the candidate's min
+    front gap is Clarabel's times 1 + ``candidate_gap`` (per seed)."""
+    gap = np.array([10.0, 12.0, 9.0, 11.0])
+    rows = [{"scenario": "stop-line", "agent": agent, "seed": seed, "collision": False, "min_front_gap_m": g,
+             "step_time_ms_mean": 1.0}
+            for agent, gaps in (("clarabel", gap), ("dense+clarabel", gap * (1 + candidate_gap)))
+            for seed, g in enumerate(gaps)]
+    return pd.DataFrame(rows)
+
+
+@pytest.mark.parametrize(("candidate_gap", "status", "verdict"), [
+    (np.zeros(4), 0, "PASS"),
+    (np.array([0.10, 0.12, 0.08, 0.11]), 1, "FAIL"),
+])
+def test_backend_closed_loop_exit_status_is_its_verdict(monkeypatch, capsys, candidate_gap, status: int,
+                                                        verdict: str) -> None:
+    """PASS exits 0, FAIL 1 (it printed FAIL and exited 0: a CI job could not see it)."""
+    bcl = script("backend_closed_loop")
+    monkeypatch.setattr(bcl, "run_experiment", lambda *_a, **_k: _closed_loop_rows(candidate_gap))
+    assert bcl.main(["--scenario", "stop-line", "--episodes", "4"]) == status
+    out = capsys.readouterr().out
+    assert f"\n{verdict}" in out and f'"ok": {str(status == 0).lower()}' in out
 
 
 def _solve_rows(ok: list[bool], u: np.ndarray | None = None) -> list[dict]:
