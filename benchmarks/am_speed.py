@@ -24,12 +24,16 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+from _options import config_range, config_value, integer, json_object  # type: ignore[import-not-found]  # a sibling module
 
-import av_mpc_env  # noqa: F401  (registers the scenarios)
+import av_mpc_env
 from agents import make_agent
 from agents.evaluation.runner import StepTimes
+from av_mpc_env.actuators import ActuatorConfig
 
 SCENARIOS = ("lane-change", "overtaking", "leader-braking", "cut-in")
+#: the agents this script can time: it sets their ``sysid`` and ``iteration.solver``
+AGENTS = ("am-mpc", "am-mpc-no-actuator", "joint-mpc")
 METRICS = ("collision", "min_front_gap_m", "min_rear_gap_m", "speed_overshoot_pct", "accel_sign_changes",
            "rms_jerk", "rms_accel", "stop_line_overrun_m")
 
@@ -49,17 +53,28 @@ def run_timed_episode(agent, scenario: str, seed: int, env_config: dict) -> tupl
     return info["episode_metrics"], times, agent.stats().as_dict()
 
 
-def main() -> None:
+def build_parser() -> argparse.ArgumentParser:
+    """The command line (names, seeds and tau checked while parsing, before the episodes)."""
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--agents", nargs="+", default=["am-mpc"])
-    parser.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
-    parser.add_argument("--seeds", type=int, nargs="+", default=[0])
-    parser.add_argument("--tau", type=float, default=0.5, help="the env's actuator time constant [s]")
+    parser.add_argument("--agents", nargs="+", default=["am-mpc"], choices=AGENTS, metavar="AGENT",
+                        help=f"AM agents (the ones with the identification and iteration settings set here: "
+                             f"{', '.join(AGENTS)})")
+    names = av_mpc_env.scenario_names()
+    parser.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), choices=names, metavar="NAME",
+                        help=f"scenario names ({', '.join(names)})")
+    parser.add_argument("--seeds", type=integer(0), nargs="+", default=[0],
+                        help="0 = nominal, > 0 = a randomized draw")
+    parser.add_argument("--tau", type=config_value(ActuatorConfig, "tau_s", "env ego.actuator.tau_s"), default=0.5,
+                        help=f"the env's actuator time constant [s], in {config_range(ActuatorConfig, 'tau_s')}")
     parser.add_argument("--solver", choices=("fast", "cvxpy"), default="fast")
-    parser.add_argument("--agent-config", type=json.loads, default={},
+    parser.add_argument("--agent-config", type=json_object, default={},
                         help='JSON overrides for every agent, e.g. \'{"task": {"corridor": "task_lanes"}}\'')
     parser.add_argument("--out", type=Path, default=Path("/tmp/am_speed.json"))
-    args = parser.parse_args()
+    return parser
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = build_parser().parse_args(argv)
     env_config = {
         "observation": {"type": "scene"},
         "action": {"mode": "velocity"},

@@ -45,13 +45,16 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+from _options import config_range, config_value, integer, json_object  # type: ignore[import-not-found]  # a sibling module
 
 import av_mpc_env  # noqa: F401  (registers the scenarios)
 from agents import make_agent
-from agents.am_mpc.config import load_am_config
+from agents.am_mpc.config import AMConfig, IterationConfig, load_am_config
 from agents.am_mpc.joint import JointSCP, SolveInfo
 from agents.am_mpc.model import Instance, MotionModel, Plan
 from agents.am_mpc.mpc import AlternatingMinimization
+from agents.qp import CHAINS
+from av_mpc_env.config import ConfigError
 
 SCENARIOS = ("lane-change", "leader-braking", "overtaking", "cut-in", "rear-approach")
 ENV_CONFIG = {
@@ -60,6 +63,7 @@ ENV_CONFIG = {
     "ego": {"actuator": {"model": "first_order", "tau_s": 0.5}},
 }
 AGENT_CONFIG = {"actuator": {"model": "first_order", "tau_s": 0.5}}
+SLACKS = ("per_step", "per_family", "per_block")
 
 
 def record(scenarios: tuple[str, ...], stride: int, seeds: tuple[int, ...]) -> list[dict]:
@@ -312,34 +316,65 @@ def print_table(report: dict, init: str, trust: float | None, combos: dict) -> N
                   f"of {ref['instances']} instances: left out of that slack structure's same columns")
 
 
-def main() -> None:
+def build_parser() -> argparse.ArgumentParser:
+    """The command line; every count, name and range is checked while parsing (before the
+    minutes of recording and solving)."""
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--stride", type=int, default=3, help="record every k-th decision step")
-    parser.add_argument("--seeds", type=int, nargs="+", default=[0], help="0 = nominal, >0 = randomized draw")
+    parser.add_argument("--stride", type=integer(1), default=3, help="record every k-th decision step (k >= 1)")
+    parser.add_argument("--seeds", type=integer(0), nargs="+", default=[0], help="0 = nominal, >0 = randomized draw")
     parser.add_argument("--init", choices=("warm", "cold", "both"), default="both")
     parser.add_argument("--problems", type=Path, default=None, help="reuse a recorded pickle")
     parser.add_argument("--save-problems", type=Path, default=None)
     parser.add_argument("--stop-when-collision-free", action="store_true",
                         help="both solvers also stop once collision free (the paper's loop clause)")
-    parser.add_argument("--velocity-trust", type=float, nargs="+", default=[None],
-                        help="joint SCP trust region(s) on v_c [m/s] (default: the agent config's 3.0)")
-    parser.add_argument("--backends", nargs="+", default=["clarabel", "piqp", "dense"],
-                        help="QP backends to compare (clarabel, piqp, dense, dense+clarabel); clarabel is the reference")
-    parser.add_argument("--slacks", nargs="+", default=["per_step", "per_family"], choices=("per_step", "per_family", "per_block"),
-                        help="slack structures to compare")
-    parser.add_argument("--am-max-iterations", type=int, default=None,
-                        help="cap AM's iterations (one angular + one velocity QP each; the joint keeps its cap): "
-                             "what fewer QPs per step buy and cost")
-    parser.add_argument("--am-iteration", type=json.loads, default=None, metavar="JSON",
+    parser.add_argument("--velocity-trust", type=config_value(IterationConfig, "velocity_trust_mps",
+                                                              "am-mpc iteration.velocity_trust_mps"),
+                        nargs="+", default=[None],
+                        help="joint SCP trust region(s) on v_c [m/s], in "
+                             f"{config_range(IterationConfig, 'velocity_trust_mps')} (default: the agent config's 3.0)")
+    parser.add_argument("--backends", nargs="+", default=["clarabel", "piqp", "dense"], choices=CHAINS, metavar="CHAIN",
+                        help=f"QP backends to compare ({', '.join(CHAINS)}); clarabel is the reference")
+    parser.add_argument("--slacks", nargs="+", default=["per_step", "per_family"], choices=SLACKS, metavar="SLACK",
+                        help=f"slack structures to compare ({', '.join(SLACKS)})")
+    parser.add_argument("--am-max-iterations", type=config_value(IterationConfig, "max_iterations",
+                                                                 "am-mpc iteration.max_iterations"), default=None,
+                        help=f"cap AM's iterations, in {config_range(IterationConfig, 'max_iterations')} (one angular "
+                             "+ one velocity QP each; the joint keeps its cap): what fewer QPs per step buy and cost")
+    parser.add_argument("--am-iteration", type=json_object, default=None, metavar="JSON",
                         help="overrides of AM's iteration settings, e.g. '{\"epsilon\": 1e-4, \"heading_trust_rad\": 0.4}' "
                              "(the joint keeps the agent config's)")
     parser.add_argument("--am-second-start", action="store_true",
                         help="AM also from the lane-following plan, the lower J kept (both solves timed): what the "
                              "cost criterion would take")
-    parser.add_argument("--slack-blocks", type=int, default=None,
-                        help="blocks of the per_block slack structure (default: the agent config's 5)")
+    parser.add_argument("--slack-blocks", type=config_value(AMConfig, "slack_blocks", "am-mpc slack_blocks"), default=None,
+                        help=f"blocks of the per_block slack structure, in {config_range(AMConfig, 'slack_blocks')} "
+                             "and at most the horizon (default: the agent config's 5)")
     parser.add_argument("--out", type=Path, default=Path("/tmp/am_vs_joint.json"))
-    args = parser.parse_args()
+    return parser
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    """The options, with AM's config built once now: an unknown or out-of-range key of
+    ``--am-iteration``, or ``--slack-blocks`` beyond the horizon, is an argument error here
+    rather than a traceback after the recording."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.problems is not None and not args.problems.is_file():
+        parser.error(f"argument --problems: no such file: {args.problems}")
+    try:
+        load_am_config(dict(AGENT_CONFIG, iteration=args.am_iteration or {}))
+    except ConfigError as exc:
+        parser.error(f"argument --am-iteration: {exc}")
+    if args.slack_blocks is not None:
+        try:
+            load_am_config(dict(AGENT_CONFIG, slack_structure="per_block", slack_blocks=args.slack_blocks))
+        except ConfigError as exc:
+            parser.error(f"argument --slack-blocks: {exc}")
+    return args
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = parse_args(argv)
     if args.problems is not None:
         problems = pickle.loads(args.problems.read_bytes())
     else:

@@ -20,7 +20,8 @@ With ``--results DIR`` the episodes are written to the results folder DIR as the
 ``av-mpc evaluate`` machinery), and a rerun with the same arguments resumes it: for runs of an
 hour or more.
 
-Exit status: 0 on PASS, 1 on FAIL (so a script or CI job sees the verdict).
+Exit status: 0 on PASS, 1 on FAIL (so a script or CI job sees the verdict), 2 on a bad
+argument (refused before any episode runs).
 """
 
 from __future__ import annotations
@@ -34,11 +35,22 @@ from pathlib import Path
 
 import numpy as np
 import yaml
+from _options import (  # type: ignore[import-not-found]  # a sibling module
+    config_range,
+    config_value,
+    experiment_ref,
+    integer,
+    json_object,
+    real,
+    scenario_ref,
+)
 
+from agents import make_agent
 from agents.evaluation.api import run_experiment
 from agents.evaluation.experiment import AgentSpec, Experiment, load_experiment, with_overrides
 from agents.evaluation.report import t_half_width, t_quantile
-from av_mpc_env.config import deep_merge, to_dict
+from agents.qp import CHAINS
+from av_mpc_env.config import ConfigError, deep_merge, to_dict
 
 #: Where each agent family names its QP backend (config key path).
 BACKEND_KEYS = {
@@ -67,7 +79,7 @@ KEY_METRICS = {
 }
 
 
-#: Exit status of a check that failed (0: passed).
+#: Exit status of a check that failed (0: passed; argparse exits 2 on a bad argument).
 EXIT_FAIL = 1
 
 
@@ -79,7 +91,13 @@ def backend_config(agent: str, backend: str) -> dict:
 
 
 def compare(df, reference: str, candidate: str, tol: float) -> tuple[bool, list[str]]:
-    """Per scenario: equal collisions, key-metric means within ``tol``; returns (ok, lines)."""
+    """Per scenario: equal collisions, key-metric means within ``tol``; returns (ok, lines).
+
+    :param tol: > 0; two backends are not expected to give equal means (round-off, see the
+        module doc), and the seeds an interval of half-width ``tol`` needs grow as 1 / tol^2.
+    """
+    if not (tol > 0 and math.isfinite(tol)):
+        raise ValueError(f"tol: {tol!r} is out of range; allowed: a finite number > 0")
     lines, ok = [], True
     for scenario in sorted(set(df["scenario"])):
         ref = df[(df["scenario"] == scenario) & (df["agent"] == reference)].set_index("seed").sort_index()
@@ -138,28 +156,63 @@ def run_in_folder(exp: Experiment, out: Path, workers: int):
     return pd.read_csv(out / "episodes.csv")
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run both, print the comparison; the exit status: 0 on PASS, :data:`EXIT_FAIL` on FAIL."""
+def candidate_chain(text: str) -> str:
+    """An argparse type: a backend chain of the agents' configs other than the reference."""
+    choices = [c for c in CHAINS if c != "clarabel"]
+    if text == "clarabel":
+        raise argparse.ArgumentTypeError(
+            "'clarabel' is the reference: the candidate must be another backend chain, one of " + ", ".join(choices))
+    if text not in choices:
+        raise argparse.ArgumentTypeError(f"unknown backend chain {text!r}; choose from {', '.join(choices)}")
+    return text
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line; names, counts and the tolerance are checked while parsing, before the
+    episodes (a run is an hour or more)."""
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--agent", default="speed-shaping-mpc", help="agent whose backend is swapped")
-    parser.add_argument("--experiment", default="benchmark", help="experiment giving the env config")
-    parser.add_argument("--scenario", nargs="+", default=["cut-in", "stop-line", "leader-braking"])
-    parser.add_argument("--episodes", type=int, default=50, help="seeds per scenario")
-    parser.add_argument("--seed", type=int, default=0, help="first seed")
-    parser.add_argument("--candidate", default="dense+clarabel", help="backend chain checked against clarabel")
-    parser.add_argument("--tol", type=float, default=0.02, help="relative tolerance of the metric means")
-    parser.add_argument("--config", type=json.loads, default={},
+    parser.add_argument("--agent", default="speed-shaping-mpc", choices=sorted(BACKEND_KEYS), metavar="AGENT",
+                        help=f"agent whose backend is swapped ({', '.join(sorted(BACKEND_KEYS))})")
+    parser.add_argument("--experiment", type=experiment_ref, default="benchmark",
+                        help="experiment giving the env config (a shipped name or a YAML file)")
+    parser.add_argument("--scenario", type=scenario_ref, nargs="+", default=["cut-in", "stop-line", "leader-braking"],
+                        help="scenario names or YAML files")
+    parser.add_argument("--episodes", type=config_value(Experiment, "episodes", "experiment episodes"), default=50,
+                        help=f"seeds per scenario, in {config_range(Experiment, 'episodes')}")
+    parser.add_argument("--seed", type=config_value(Experiment, "seed", "experiment seed"), default=0,
+                        help="first seed (>= 0)")
+    parser.add_argument("--candidate", type=candidate_chain, default="dense+clarabel",
+                        help="backend chain checked against clarabel (any chain of the configs but clarabel: "
+                             f"{', '.join(c for c in CHAINS if c != 'clarabel')})")
+    parser.add_argument("--tol", type=real(0.0, lo_open=True), default=0.02,
+                        help="relative tolerance of the metric means, > 0 (0 would ask two backends for equal "
+                             "means, which round-off in closed loop does not give)")
+    parser.add_argument("--config", type=json_object, default={},
                         help="agent config overrides for both runs (JSON), e.g. the AM slack structure")
-    parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--workers", type=integer(1), default=1, help="worker processes (>= 1)")
     parser.add_argument("--out", type=Path, default=None, help="write the episodes of both as CSV")
     parser.add_argument("--results", type=Path, default=None,
                         help="run into this results folder, incrementally; the same command again resumes it")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run both, print the comparison; the exit status: 0 on PASS, :data:`EXIT_FAIL` on FAIL."""
+    parser = build_parser()
     args = parser.parse_args(argv)
-    exp = with_overrides(load_experiment(args.experiment), scenarios=args.scenario, episodes=args.episodes,
-                         seed=args.seed, randomized=True)
+    try:  # what the run would refuse after its set-up, refused as an argument error (exit 2) now
+        exp = with_overrides(load_experiment(args.experiment), scenarios=args.scenario, episodes=args.episodes,
+                             seed=args.seed, randomized=True)
+    except ConfigError as exc:  # e.g. a scenario given twice; the message names the flag
+        parser.error(str(exc))
     agents = tuple(AgentSpec(agent=args.agent, label=label,
                              config=deep_merge(args.config, backend_config(args.agent, backend)))
                    for label, backend in (("clarabel", "clarabel"), (args.candidate, args.candidate)))
+    for spec in agents:  # a bad --config key: the run's set-up would raise it as a traceback
+        try:
+            make_agent(spec.agent, spec.config)
+        except ConfigError as exc:
+            parser.error(f"argument --config: {exc}")
     exp = replace(exp, name=f"backend-closed-loop-{args.agent}", agents=agents, reference="clarabel",
                   description=f"{args.agent} on Clarabel and on {args.candidate}, paired by seed "
                               f"(benchmarks/backend_closed_loop.py)")

@@ -45,11 +45,18 @@ import time
 from collections import defaultdict
 from dataclasses import replace
 
+from _options import (  # type: ignore[import-not-found]  # a sibling module
+    config_range,
+    config_value,
+    experiment_ref,
+    integer,
+    scenario_ref,
+)
 from backend_closed_loop import backend_config  # type: ignore[import-not-found]
 
 from agents.evaluation.experiment import AgentSpec, Experiment, load_experiment, select_agents, with_overrides
 from agents.evaluation.runner import EpisodeTask, run_episode, run_tasks, tasks_of
-from av_mpc_env.config import deep_merge
+from av_mpc_env.config import ConfigError, deep_merge
 
 SPEED_SHAPING = ("speed-shaping-mpc", "speed-shaping-mpc-constant-slack", "mpc-no-penalty")
 AM_FAMILY = ("am-mpc", "am-mpc-no-actuator", "joint-mpc")
@@ -147,27 +154,41 @@ def full(exp: Experiment, sets: list[str], workers: int) -> None:
     print(json.dumps({"wall_s": {s: round(w, 1) for s, w in walls.items()}}))
 
 
-def main() -> None:
+def build_parser() -> argparse.ArgumentParser:
+    """The command line (names and counts checked while parsing, before the warm-up episodes)."""
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--experiment", default="benchmark")
+    parser.add_argument("--experiment", type=experiment_ref, default="benchmark",
+                        help="a shipped experiment name or a YAML file")
     parser.add_argument("--mode", choices=("sample", "full"), default="sample")
-    parser.add_argument("--episodes", type=int, default=3, help="sample mode: seeds per cell")
-    parser.add_argument("--target-seeds", type=int, default=30, help="seeds per cell of the full run")
-    parser.add_argument("--workers", type=int, default=2, help="workers of the full run")
-    parser.add_argument("--seed", type=int, default=100, help="first seed")
+    parser.add_argument("--episodes", type=config_value(Experiment, "episodes", "experiment episodes"), default=3,
+                        help=f"sample mode: seeds per cell, in {config_range(Experiment, 'episodes')}")
+    parser.add_argument("--target-seeds", type=config_value(Experiment, "episodes", "experiment episodes"), default=30,
+                        help=f"seeds per cell of the full run, in {config_range(Experiment, 'episodes')}")
+    parser.add_argument("--workers", type=integer(1), default=2, help="workers of the full run (>= 1)")
+    parser.add_argument("--seed", type=config_value(Experiment, "seed", "experiment seed"), default=100,
+                        help="first seed (>= 0)")
     parser.add_argument("--sets", nargs="+", choices=list(SETS), default=list(SETS),
                         help="backend sets, the first is the reference")
-    parser.add_argument("--scenario", nargs="+", default=None, help="only these scenarios (a quick look)")
+    parser.add_argument("--scenario", type=scenario_ref, nargs="+", default=None,
+                        help="only these scenarios (names or YAML files; a quick look)")
     parser.add_argument("--only-agent", nargs="+", default=None,
                         help="only these agents or groups (ppo = every training seed), a quick look")
     parser.add_argument("--out", default=None, help="sample mode: write the episode wall times here (JSON)")
-    args = parser.parse_args()
+    return parser
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = build_parser()
+    args = parser.parse_args(argv)
     episodes = args.episodes if args.mode == "sample" else args.target_seeds
-    exp = with_overrides(load_experiment(args.experiment), episodes=episodes, seed=args.seed,
-                         scenarios=args.scenario)
-    if args.only_agent:
-        keep = select_agents(exp, args.only_agent)
-        exp = replace(exp, agents=tuple(a for a in exp.agents if a.name in keep))
+    try:  # a scenario given twice, an --only-agent not in the experiment: refused before any episode
+        exp = with_overrides(load_experiment(args.experiment), episodes=episodes, seed=args.seed,
+                             scenarios=args.scenario)
+        if args.only_agent:
+            keep = select_agents(exp, args.only_agent)
+            exp = replace(exp, agents=tuple(a for a in exp.agents if a.name in keep))
+    except ConfigError as exc:  # the messages name the flag
+        parser.error(str(exc))
     if args.mode == "sample":
         times = sample(exp, args.sets)
         if args.out:

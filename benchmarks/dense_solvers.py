@@ -39,6 +39,7 @@ import am_vs_joint as avj  # type: ignore[import-not-found]  (a sibling script)
 import clarabel
 import numpy as np
 import scipy.sparse as sp
+from _options import integer, real  # type: ignore[import-not-found]  # a sibling module
 
 from agents.am_mpc.config import load_am_config
 from agents.am_mpc.model import MotionModel
@@ -189,13 +190,23 @@ def evaluate(qps: list[QP], solvers: dict[str, Callable]) -> dict[str, dict[str,
                    "viol_max": float(np.max(o["viol"], initial=0.0))} for name, o in out.items()}
 
 
-def main() -> None:
+def build_parser() -> argparse.ArgumentParser:
+    """The command line (counts and the regularization checked while parsing)."""
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--problems", type=Path, default=None, help="am_vs_joint.py's --save-problems pickle")
-    parser.add_argument("--stride", type=int, default=3, help="record every k-th decision step (no --problems)")
-    parser.add_argument("--every", type=int, default=5, help="keep every k-th condensed layer QP")
-    parser.add_argument("--quadprog-reg", type=float, default=1e-6, help="added to H's diagonal, x max diag(H)")
-    args = parser.parse_args()
+    parser.add_argument("--stride", type=integer(1), default=3,
+                        help="record every k-th decision step, k >= 1 (no --problems)")
+    parser.add_argument("--every", type=integer(1), default=5, help="keep every k-th condensed layer QP (k >= 1)")
+    parser.add_argument("--quadprog-reg", type=real(0.0), default=1e-6,
+                        help="added to H's diagonal, x max diag(H) (>= 0; 0 leaves H singular: quadprog fails)")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.problems is not None and not args.problems.is_file():
+        parser.error(f"argument --problems: no such file: {args.problems}")
     one_blas_thread()  # as the dense backend runs
     if args.problems is not None:
         problems = pickle.loads(args.problems.read_bytes())

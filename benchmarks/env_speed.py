@@ -17,6 +17,7 @@ import argparse
 import time
 
 import gymnasium as gym
+from _options import integer  # type: ignore[import-not-found]  # a sibling module
 
 import agents
 import av_mpc_env
@@ -47,12 +48,19 @@ def steps_per_second(scenario: str, obs_type: str, steps: int, seed: int = 0) ->
     return steps / (time.perf_counter() - t0)
 
 
-def main() -> None:
+def build_parser() -> argparse.ArgumentParser:
+    """The command line (counts and scenario names checked while parsing)."""
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--steps", type=int, default=2000, help="env steps per measurement")
-    parser.add_argument("--repeats", type=int, default=3, help="best of this many measurements")
-    parser.add_argument("--scenario", action="append", help="restrict to these scenarios")
-    args = parser.parse_args()
+    parser.add_argument("--steps", type=integer(1), default=2000, help="env steps per measurement (>= 1)")
+    parser.add_argument("--repeats", type=integer(1), default=3, help="best of this many measurements (>= 1)")
+    names = av_mpc_env.scenario_names()
+    parser.add_argument("--scenario", action="append", choices=names, metavar="NAME",
+                        help=f"restrict to these scenarios (repeatable; {', '.join(names)})")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = build_parser().parse_args(argv)
     kinds = ("kinematics", "scene", "stock_kinematics")
     print(f"env steps/s, 50 Hz sim / 10 Hz decisions, {args.steps} steps, best of {args.repeats}")
     print(f"{'scenario':<16}{'kinematics':>12}{'scene':>10}{'stock':>10}{'kin/stock':>11}")

@@ -24,7 +24,9 @@ import argparse
 import multiprocessing as mp
 import time
 
-from agents.evaluation.experiment import load_experiment, with_overrides
+from _options import config_range, config_value, experiment_ref  # type: ignore[import-not-found]  # a sibling module
+
+from agents.evaluation.experiment import Experiment, load_experiment, with_overrides
 from agents.evaluation.runner import EpisodeTask, run_tasks, tasks_of
 
 
@@ -58,11 +60,18 @@ def cpu_ceiling(n: int = 20_000_000) -> float:
     return sequential / parallel
 
 
-def main() -> None:
+def build_parser() -> argparse.ArgumentParser:
+    """The command line (the experiment and the count checked while parsing)."""
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--experiment", default="paper-cut-in")
-    parser.add_argument("--episodes", type=int, default=10, help="seeds per agent")
-    args = parser.parse_args()
+    parser.add_argument("--experiment", type=experiment_ref, default="paper-cut-in",
+                        help="a shipped experiment name or a YAML file")
+    parser.add_argument("--episodes", type=config_value(Experiment, "episodes", "experiment episodes"), default=10,
+                        help=f"seeds per agent, in {config_range(Experiment, 'episodes')}")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = build_parser().parse_args(argv)
     exp = with_overrides(load_experiment(args.experiment), episodes=args.episodes, randomized=True)
     tasks = tasks_of(exp, trace_seeds=())
     print(f"{len(tasks)} episodes ({len(exp.agents)} agents x {args.episodes} seeds of {', '.join(exp.scenarios)})")

@@ -33,6 +33,7 @@ from dataclasses import replace
 import cvxpy as cp
 import gymnasium as gym
 import numpy as np
+from _options import config_range, config_value, integer  # type: ignore[import-not-found]  # a sibling module
 
 import av_mpc_env  # noqa: F401  (registers the scenarios)
 from agents.speed_shaping.agent import make_multiple_slack
@@ -180,17 +181,24 @@ def bench_n(n_steps: int, instances: list, reset_args: tuple, n_rebuild: int) ->
     return rows
 
 
-def main() -> None:
+def build_parser() -> argparse.ArgumentParser:
+    """The command line (horizons and counts checked while parsing, before the recording)."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--steps", type=int, nargs="+", default=[30, 50, 100])
-    ap.add_argument("--instances", type=int, default=300)
+    ap.add_argument("--steps", type=config_value(MPCConfig, "n_steps", "mpc.n_steps"), nargs="+", default=[30, 50, 100],
+                    help=f"horizon steps N, each in {config_range(MPCConfig, 'n_steps')}")
+    ap.add_argument("--instances", type=integer(1), default=300,
+                    help="at most this many instances of the recorded episode (>= 1)")
     ap.add_argument(
         "--rebuild",
-        type=int,
+        type=integer(1),
         default=15,
-        help="instances for the rebuild-every-step method",
+        help="instances for the rebuild-every-step method (>= 1)",
     )
-    opts = ap.parse_args()
+    return ap
+
+
+def main(argv: list[str] | None = None) -> None:
+    opts = build_parser().parse_args(argv)
     instances, reset_args = record_instances()
     instances = instances[: opts.instances]
     print(f"instances: {len(instances)} from av_mpc_env/cut-in-v0 (seed 0); horizon 7 s; times in ms per solve")

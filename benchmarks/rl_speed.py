@@ -21,9 +21,14 @@ import tempfile
 import time
 from pathlib import Path
 
-from agents.baselines.rl import sidecar_path, train
+from _options import config_range, config_value, integer  # type: ignore[import-not-found]  # a sibling module
+
+import av_mpc_env
+from agents.baselines.rl import SACTrainConfig, sidecar_path, train
 
 DEFAULT_GRID = ("1,1,1", "4,4,1", "4,2,1", "8,4,1", "2,1,4", "4,1,4", "8,2,4")
+#: the fields of a ``--setting``, in order (SAC config keys; PPO uses n_envs only)
+SETTING_KEYS = ("train_freq", "gradient_steps", "n_envs")
 
 
 def run(algo: str, scenario: str, steps: int, setting: str) -> dict:
@@ -42,13 +47,32 @@ def run(algo: str, scenario: str, steps: int, setting: str) -> dict:
             "minutes_for_2e5": round(2e5 / rate / 60.0, 1)}
 
 
-def main() -> None:
+def setting(text: str) -> str:
+    """An argparse type: ``train_freq,gradient_steps,n_envs``, each in its SAC config range."""
+    parts = text.split(",")
+    if len(parts) != 3:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected train_freq,gradient_steps,n_envs, e.g. 4,4,1")
+    for key, part in zip(SETTING_KEYS, parts):
+        config_value(SACTrainConfig, key, f"{text!r}: train.{key}")(part)
+    return text
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line (the scenario, the count and the settings checked while parsing)."""
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--algo", default="sac", choices=("sac", "ppo"))
-    parser.add_argument("--scenario", default="cut-in")
-    parser.add_argument("--steps", type=int, default=3000, help="env steps after learning_starts (100)")
-    parser.add_argument("--setting", action="append", help="train_freq,gradient_steps,n_envs (repeatable)")
-    args = parser.parse_args()
+    names = av_mpc_env.scenario_names()
+    parser.add_argument("--scenario", default="cut-in", choices=names, metavar="NAME",
+                        help=f"the scenario trained on ({', '.join(names)})")
+    parser.add_argument("--steps", type=integer(1), default=3000, help="env steps after learning_starts (100), >= 1")
+    ranges = ", ".join(f"{k} in {config_range(SACTrainConfig, k)}" for k in SETTING_KEYS)
+    parser.add_argument("--setting", type=setting, action="append",
+                        help=f"train_freq,gradient_steps,n_envs (repeatable; {ranges})")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = build_parser().parse_args(argv)
     print(f"load average before: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     for setting in args.setting or DEFAULT_GRID:
         print(json.dumps(run(args.algo, args.scenario, args.steps, setting)), flush=True)

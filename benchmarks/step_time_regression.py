@@ -34,6 +34,7 @@ from typing import Any
 
 import numpy as np
 import yaml
+from _options import integer, json_object  # type: ignore[import-not-found]  # a sibling module; imports no agents
 
 DEFAULT_AGENTS = ("idm", "pd", "speed-shaping-mpc", "speed-shaping-mpc-constant-slack", "mpc-no-penalty",
                   "am-mpc", "am-mpc-no-actuator", "joint-mpc", "ppo", "sac")
@@ -192,31 +193,65 @@ def ratio_table(cells: list[Cell], times: dict[tuple[str, str, str], list[float]
     return rows
 
 
-def main() -> None:
+def build_parser() -> argparse.ArgumentParser:
+    """The command line (counts checked while parsing; the agents and scenarios against the new
+    checkout's benchmark experiment in :func:`parse_args`)."""
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--worker", help=argparse.SUPPRESS)
     parser.add_argument("--old", type=Path, help="the reference checkout")
     parser.add_argument("--new", type=Path, default=Path("."), help="the checkout under test")
-    parser.add_argument("--agents", nargs="+", default=list(DEFAULT_AGENTS))
+    parser.add_argument("--agents", nargs="+", default=list(DEFAULT_AGENTS),
+                        help="agents of the new checkout's benchmark experiment")
     parser.add_argument("--scenarios", nargs="+", help="only these (default: each agent's benchmark scope)")
-    parser.add_argument("--seeds", type=int, nargs="+", default=[100])
-    parser.add_argument("--repeats", type=int, default=3,
-                        help="episodes per seed and checkout (the same episode again: sub-ms steps need "
+    parser.add_argument("--seeds", type=integer(0), nargs="+", default=[100], help="episode seeds (>= 0)")
+    parser.add_argument("--repeats", type=integer(1), default=3,
+                        help="episodes per seed and checkout, >= 1 (the same episode again: sub-ms steps need "
                              "several old/new alternations to average out load bursts)")
-    parser.add_argument("--slow-repeats", type=int, default=1, help=f"--repeats for {', '.join(SLOW_AGENTS)}")
-    parser.add_argument("--old-config", type=json.loads, default={},
+    parser.add_argument("--slow-repeats", type=integer(1), default=1,
+                        help=f"--repeats for {', '.join(SLOW_AGENTS)} (>= 1)")
+    parser.add_argument("--old-config", type=json_object, default={},
                         help='agent -> overrides for the old runs, e.g. \'{"am-mpc": {"iteration": {...}}}\'')
-    parser.add_argument("--new-config", type=json.loads, default={}, help="agent -> overrides for the new runs")
+    parser.add_argument("--new-config", type=json_object, default={}, help="agent -> overrides for the new runs")
     parser.add_argument("--profile", type=Path,
                         help="write cProfile stats of the act calls to DIR/<side>-<agent>-<scenario>-<seed>-<episode>.prof "
                              "(profiled step times are inflated: not for the ratio table)")
     parser.add_argument("--out", type=Path, default=Path("/tmp/step_time_regression.json"))
-    args = parser.parse_args()
+    return parser
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    """The options; the checkouts, agents and scenarios checked before any episode (a name that
+    is not in the new checkout's benchmark experiment would otherwise end in a KeyError, or, for
+    a scenario, run nothing)."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.worker:
+        return args
+    if args.old is None:
+        parser.error("--old is required")
+    for flag, checkout in (("--old", args.old), ("--new", args.new)):
+        if not (checkout / "agents").is_dir():
+            parser.error(f"argument {flag}: {checkout} is not a checkout of av-mpc (no agents/ folder)")
+    if not (args.new / "configs" / "experiments" / "benchmark.yaml").is_file():
+        parser.error(f"argument --new: {args.new} has no configs/experiments/benchmark.yaml")
+    scope = scopes(args.new.resolve())
+    unknown = [a for a in args.agents if a not in scope]
+    if unknown:
+        parser.error(f"argument --agents: {', '.join(map(repr, unknown))} not in the benchmark experiment of "
+                     f"{args.new}; choose from {', '.join(scope)}")
+    run = dict.fromkeys(s for a in args.agents for s in scope[a])
+    unknown = [s for s in args.scenarios or () if s not in run]
+    if unknown:
+        parser.error(f"argument --scenarios: {', '.join(map(repr, unknown))} not in the scope of the agents run; "
+                     f"choose from {', '.join(run)}")
+    return args
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = parse_args(argv)
     if args.worker:
         print(RESULT_TAG + json.dumps(worker(json.loads(args.worker))))
         return
-    if args.old is None:
-        parser.error("--old is required")
     old, new = args.old.resolve(), args.new.resolve()
     models = new / "models"
     cells = plan_cells(args, scopes(new), models)
