@@ -24,7 +24,7 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
-from _options import config_range, config_value, integer, json_object  # type: ignore[import-not-found]  # a sibling module
+from _options import config_range, config_value, integer, json_object  # a sibling module
 
 import av_mpc_env
 from agents import make_agent

@@ -42,10 +42,11 @@ import os
 import pickle
 import time
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from _options import config_range, config_value, integer, json_object  # type: ignore[import-not-found]  # a sibling module
+from _options import config_range, config_value, integer, json_object  # a sibling module
 
 import av_mpc_env  # noqa: F401  (registers the scenarios)
 from agents import make_agent
@@ -62,14 +63,14 @@ ENV_CONFIG = {
     "action": {"mode": "velocity"},
     "ego": {"actuator": {"model": "first_order", "tau_s": 0.5}},
 }
-AGENT_CONFIG = {"actuator": {"model": "first_order", "tau_s": 0.5}}
+AGENT_CONFIG: dict[str, Any] = {"actuator": {"model": "first_order", "tau_s": 0.5}}
 SLACKS = ("per_step", "per_family", "per_block")
 
 
 def record(scenarios: tuple[str, ...], stride: int, seeds: tuple[int, ...]) -> list[dict]:
     """Closed-loop am-mpc runs; every ``stride``-th (instance, guess) with its scenario."""
     problems = []
-    agent = make_agent("am-mpc", AGENT_CONFIG)
+    agent: Any = make_agent("am-mpc", AGENT_CONFIG)  # an AMAgent: its last_instance and mpc are read
     for scenario in scenarios:
         for seed in seeds:
             env_id = f"av_mpc_env/{scenario}{'-randomized' if seed else ''}-v0"
@@ -130,7 +131,7 @@ def solve_combos(problems: list[dict], init: str, combos: dict[str, tuple[str, s
     iteration: dict = {"stop_when_collision_free": stop_when_collision_free}
     if velocity_trust_mps is not None:  # the joint SCP's trust region on v_c (AM has none)
         iteration["velocity_trust_mps"] = velocity_trust_mps
-    solvers = {}
+    solvers: dict[str, tuple[MotionModel, AlternatingMinimization | TwoStartAM, JointSCP]] = {}
     for label, (backend, slack) in combos.items():
         config = dict(AGENT_CONFIG, iteration=dict(iteration, backend=backend), slack_structure=slack)
         if slack_blocks is not None:
@@ -142,8 +143,8 @@ def solve_combos(problems: list[dict], init: str, combos: dict[str, tuple[str, s
             am_overrides["max_iterations"] = am_max_iterations
         if am_overrides:
             am_model = MotionModel(load_am_config(dict(config, iteration={**config["iteration"], **am_overrides})))
-        am: AlternatingMinimization | TwoStartAM = AlternatingMinimization(am_model)
-        solvers[label] = (model, TwoStartAM(am) if am_second_start else am, JointSCP(model))
+        plain = AlternatingMinimization(am_model)
+        solvers[label] = (model, TwoStartAM(plain) if am_second_start else plain, JointSCP(model))
     # First solves include the set-up (a layer per number of present obstacles, CVXPY's
     # canonicalization: seconds): one untimed solve per obstacle count in the recording.
     by_count = {int(np.count_nonzero(p["instance"].obstacles.present)): p for p in problems}
@@ -200,7 +201,7 @@ def same_optimum(rows: list[dict], reference: list[dict]) -> dict[str, float]:
 
 def summarize(rows: list[dict]) -> dict:
     ok = [r for r in rows if r["am_ok"] and r["joint_ok"]]
-    out = {"instances": len(rows), "both_solved": len(ok)}
+    out: dict[str, Any] = {"instances": len(rows), "both_solved": len(ok)}
     for name in ("am", "joint"):
         ms = np.array([r[f"{name}_ms"] for r in ok])
         cpu = np.array([r[f"{name}_cpu_ms"] for r in ok])
@@ -249,7 +250,7 @@ def summarize(rows: list[dict]) -> dict:
     # solver time; AM needs at least 2 (one per layer), the joint at least 1.
     out["am_qp_budget_for_2x"] = 0.5 * jt["qp_ms_mean"] / am["ms_per_qp"]
     out["load_avg_1min"] = os.getloadavg()[0]
-    by = {}
+    by: dict[str, dict[str, float]] = {}
     for s in sorted({r["scenario"] for r in ok}):
         sub = [r for r in ok if r["scenario"] == s]
         g = np.array([(r["am_cost"] - r["joint_cost"]) / max(abs(r["joint_cost"]), 1.0) for r in sub])

@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 import yaml
-from _options import (  # type: ignore[import-not-found]  # a sibling module
+from _options import (  # a sibling module
     config_range,
     config_value,
     experiment_ref,

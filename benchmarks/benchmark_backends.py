@@ -45,17 +45,17 @@ import time
 from collections import defaultdict
 from dataclasses import replace
 
-from _options import (  # type: ignore[import-not-found]  # a sibling module
+from _options import (  # a sibling module
     config_range,
     config_value,
     experiment_ref,
     integer,
     scenario_ref,
 )
-from backend_closed_loop import backend_config  # type: ignore[import-not-found]
+from backend_closed_loop import backend_config
 
 from agents.evaluation.experiment import AgentSpec, Experiment, load_experiment, select_agents, with_overrides
-from agents.evaluation.runner import EpisodeTask, run_episode, run_tasks, tasks_of
+from agents.evaluation.runner import run_episode, run_tasks, tasks_of
 from av_mpc_env.config import ConfigError, deep_merge
 
 SPEED_SHAPING = ("speed-shaping-mpc", "speed-shaping-mpc-constant-slack", "mpc-no-penalty")
@@ -105,7 +105,7 @@ def sample(exp: Experiment, sets: list[str]) -> dict[str, dict[str, list[float]]
         done: dict[str, float] = {}  # override key -> wall time of this task
         order = sets[i % len(sets):] + sets[:i % len(sets)]
         for name in order:
-            task: EpisodeTask = per_set[name][i]
+            task = per_set[name][i]
             key = _override_key(task.agent, SETS[name])
             if key not in done:
                 done[key] = run_episode(task).wall_time_s

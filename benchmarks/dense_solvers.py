@@ -35,16 +35,17 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-import am_vs_joint as avj  # type: ignore[import-not-found]  (a sibling script)
+import am_vs_joint as avj  # a sibling script
 import clarabel
 import numpy as np
 import scipy.sparse as sp
-from _options import integer, real  # type: ignore[import-not-found]  # a sibling module
+from _options import integer, real  # a sibling module
 
 from agents.am_mpc.config import load_am_config
 from agents.am_mpc.model import MotionModel
 from agents.am_mpc.mpc import AlternatingMinimization
 from agents.qp.backends import DAQP_SETTINGS, one_blas_thread
+from agents.qp.problem import ParametricQP
 
 BIG = 1e20  # DAQP's bounds beyond this are infinite
 #: one recorded QP: (H, f, A, bu, bl), ``n_b = len(bu) - len(A)`` simple bounds first
@@ -60,6 +61,7 @@ def record_qps(problems: list[dict], every: int) -> list[QP]:
     qps: list[QP] = []
     for layers in (am.angular, am.velocity):
         for layer in layers.variants.values():
+            assert isinstance(layer.solver, ParametricQP), "the dense backend is a ParametricQP"
             condensed = layer.solver.backends[0].condensed
 
             def at(data, _at=condensed.at):

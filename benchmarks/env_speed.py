@@ -17,7 +17,7 @@ import argparse
 import time
 
 import gymnasium as gym
-from _options import integer  # type: ignore[import-not-found]  # a sibling module
+from _options import integer  # a sibling module
 
 import agents
 import av_mpc_env

@@ -24,7 +24,7 @@ import argparse
 import multiprocessing as mp
 import time
 
-from _options import config_range, config_value, experiment_ref  # type: ignore[import-not-found]  # a sibling module
+from _options import config_range, config_value, experiment_ref  # a sibling module
 
 from agents.evaluation.experiment import Experiment, load_experiment, with_overrides
 from agents.evaluation.runner import EpisodeTask, run_tasks, tasks_of

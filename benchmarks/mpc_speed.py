@@ -33,7 +33,7 @@ from dataclasses import replace
 import cvxpy as cp
 import gymnasium as gym
 import numpy as np
-from _options import config_range, config_value, integer  # type: ignore[import-not-found]  # a sibling module
+from _options import config_range, config_value, integer  # a sibling module
 
 import av_mpc_env  # noqa: F401  (registers the scenarios)
 from agents.speed_shaping.agent import make_multiple_slack
@@ -100,12 +100,16 @@ def bench_n(n_steps: int, instances: list, reset_args: tuple, n_rebuild: int) ->
     fast = {c: SpeedShapingMPC(replace(cfg, solver=c), "multiple") for c in CHAINS}
     cvx = SpeedShapingMPC(replace(cfg, backend="cvxpy"), "multiple")
     args = [qp_args(cvx, o) for o in instances]
-    ref_u, ref_j, datas = [], [], []
+    ref_u: list[np.ndarray] = []
+    ref_j: list[float] = []
+    datas = []
     qp = fast["clarabel"].qp
     assert qp is not None
     for a in args:  # CVXPY optima (checking only) and the precomputed data of the direct solves
         cvx.set_parameters(*a)
         sol = cvx.solve_cvxpy("clarabel")
+        if sol.u is None:  # no reference, no check: say so rather than compare against nothing
+            raise RuntimeError(f"the CVXPY reference failed on instance {len(ref_u)} ({sol.status})")
         ref_u.append(sol.u)
         ref_j.append(sol.objective)
         datas.append(qp.data.at(qp.pack({p: q.value for p, q in zip(qp.data.params, cvx.params)})))

@@ -21,7 +21,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from _options import config_range, config_value, integer  # type: ignore[import-not-found]  # a sibling module
+from _options import config_range, config_value, integer  # a sibling module
 
 import av_mpc_env
 from agents.baselines.rl import SACTrainConfig, sidecar_path, train

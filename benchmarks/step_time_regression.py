@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 import yaml
-from _options import integer, json_object  # type: ignore[import-not-found]  # a sibling module; imports no agents
+from _options import integer, json_object  # a sibling module; imports no agents
 
 DEFAULT_AGENTS = ("idm", "pd", "speed-shaping-mpc", "speed-shaping-mpc-constant-slack", "mpc-no-penalty",
                   "am-mpc", "am-mpc-no-actuator", "joint-mpc", "ppo", "sac")
@@ -84,7 +84,7 @@ def worker(spec: dict[str, Any]) -> dict[str, Any]:
             wall_s.append(time.perf_counter() - t0)
             return action
 
-        agent.act = timed_act  # an instance attribute: run_episode calls this one
+        agent.act = timed_act  # type: ignore[method-assign]  # an instance attribute: run_episode calls this one
         return agent
 
     runner.make_agent = make_timed  # run_episode looks make_agent up in its module at call time
@@ -187,7 +187,7 @@ def ratio_table(cells: list[Cell], times: dict[tuple[str, str, str], list[float]
                    "median_old_ms": mo, "median_new_ms": mn, "median_ratio": mn / mo,
                    "p95_old_ms": po, "p95_new_ms": pn, "p95_ratio": pn / po}
             rows.append(row)
-            flag = " !" if row["median_ratio"] > MAX_RATIO else ""
+            flag = " !" if mn / mo > MAX_RATIO else ""
             print(f"{agent:33s} {scenario:15s} {len(o):4d}/{len(n):<4d} {mo:10.3f} {mn:7.3f} {mn / mo:6.2f}"
                   f" {po:8.3f} {pn:7.3f} {pn / po:6.2f}{flag}")
     return rows
