@@ -84,7 +84,7 @@ def worker(spec: dict[str, Any]) -> dict[str, Any]:
             wall_s.append(time.perf_counter() - t0)
             return action
 
-        agent.act = timed_act  # type: ignore[method-assign]  # an instance attribute: run_episode calls this one
+        setattr(agent, "act", timed_act)  # noqa: B010 - an instance attribute over the method: run_episode calls this one
         return agent
 
     runner.make_agent = make_timed  # run_episode looks make_agent up in its module at call time
