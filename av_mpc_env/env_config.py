@@ -14,6 +14,7 @@ Units are SI throughout: metres, seconds, m/s, m/s^2, radians.
 from __future__ import annotations
 
 import copy
+import itertools
 import math
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -215,6 +216,11 @@ class RandomRange:
         """The two extreme values a draw can take (probed at validation)."""
         return self.integers if self.integer else (float(self.low), float(self.high))
 
+    @property
+    def span(self) -> str:
+        """The values a draw can take, for messages: ``[low, high]`` (its integers' with ``integer: true``)."""
+        return _span(*self.ends)
+
 
 @dataclass(frozen=True)
 class RenderConfig:
@@ -386,23 +392,137 @@ class ScenarioConfig:
             )
 
     def _check_randomization(self, where: str) -> None:
-        """Every range's key exists and both its ends give a valid config (also when the
-        variant is not randomized: a typo must not wait for the first randomized run)."""
+        """Every draw of the ranges gives a valid config (also when the variant is not
+        randomized: a typo must not wait for the first randomized run).
+
+        Probing each range's two ends is not enough where the valid values are not an interval:
+        a vehicle whose x range passes through the ego in its lane ([-20, 20] around x 0), or a
+        ``policy_frequency`` range holding non-divisors of ``simulation_frequency`` ([5, 10]:
+        7, 8 and 9 Hz). Such a config was accepted and then raised at a random reset, and
+        ``gym.make`` at random (highway-env resets once, unseeded, in ``__init__``). So:
+
+        * every other check is convex in the values it couples (a range, ``low < high``, a band
+          inside a band, the traffic capacity), and the values it couples lie in one section,
+          the innermost mapping that holds the key (``traffic`` for its ranges and count,
+          ``metrics`` for its bands, ``vehicles.0`` for a vehicle's fields): all corners of each
+          section's ranges are probed together, the other sections' values nominal, which
+          covers every draw (2 ** n probes of about 1 ms for n ranges in one section);
+        * the two checks that are not convex are decided over every draw, without probes:
+          overlaps at reset (:meth:`_check_overlap_draws`) and the frequencies' divisibility
+          (:meth:`_check_frequency_draws`).
+        """
         if not self.randomization:
             return
         data = to_dict(self)
         data["randomization"] = []
+        sections: dict[str, list[int]] = {}
         for i, r in enumerate(self.randomization):
-            for end in r.ends:
-                probe = copy.deepcopy(data)
-                try:
-                    set_dotted(probe, r.key, end)
-                    from_dict(ScenarioConfig, probe, where=where)
-                except ConfigError as exc:
+            sections.setdefault(_section_of(data, r.key), []).append(i)
+        for members in sections.values():
+            for corner in itertools.product(*(self.randomization[i].ends for i in members)):
+                values = dict(zip(members, corner))
+                error = self._probe(data, values, where)
+                if error is None:
+                    continue
+                for i, value in values.items():  # one range's end alone (the others nominal) names it
+                    alone = error if len(values) == 1 else self._probe(data, {i: value}, where)
+                    if alone is not None:
+                        r = self.randomization[i]
+                        raise ConfigError(f"{where}.randomization.{i} (key {r.key!r}, value {value}): {alone} {_FIX_RANGES}")
+                drawn = ", ".join(f"{self.randomization[i].key} = {v}" for i, v in values.items())
+                raise ConfigError(
+                    f"{where}.randomization.{', '.join(map(str, members))} (drawn together: {drawn}): {error} {_FIX_RANGES}"
+                )
+        last = {r.key: (i, r) for i, r in enumerate(self.randomization)}  # a key drawn twice keeps the later draw
+        self._check_overlap_draws(where, last)
+        self._check_frequency_draws(where, last)
+
+    def _probe(self, data: dict[str, Any], values: dict[int, float | int], where: str) -> ConfigError | None:
+        """The error of ``data`` with the values ``{range index: value}`` set, None if valid."""
+        probe = copy.deepcopy(data)
+        try:
+            for i, value in values.items():
+                set_dotted(probe, self.randomization[i].key, value)
+            from_dict(ScenarioConfig, probe, where=where)
+        except ConfigError as exc:
+            return exc
+        return None
+
+    def _check_overlap_draws(self, where: str, ranges: dict[str, tuple[int, RandomRange]]) -> None:
+        """No draw puts two bodies (the ego, the scripted vehicles) in one lane with centres
+        closer than a body length at reset (:meth:`_check_geometry` checks one draw).
+
+        For a pair, the draws of ``x_b - x_a`` fill ``[lo, hi]``, the ranges' ends being draws
+        (with an integer range, in steps of 1 m, finer than the 10 m of ``(-length, length)``):
+        some draw overlaps iff the lanes both can be drawn in meet and ``[lo, hi]`` meets
+        ``(-length, length)``.
+
+        :param ranges: the range of each randomized key (index, range).
+        """
+        spans = []
+        for name, lane, x in [("ego", self.ego.lane, self.ego.x_m)] + [
+            (f"vehicles.{i}", v.lane, v.x_m) for i, v in enumerate(self.vehicles)
+        ]:
+            lane_r, x_r = ranges.get(f"{name}.lane"), ranges.get(f"{name}.x_m")
+            # a lane range is an integer one here: a non-integer end failed its probe
+            lanes = range(lane_r[1].integers[0], lane_r[1].integers[1] + 1) if lane_r else range(lane, lane + 1)
+            xs = (float(x_r[1].ends[0]), float(x_r[1].ends[1])) if x_r else (x, x)
+            spans.append((name, lanes, xs, [r for r in (x_r, lane_r) if r is not None]))
+        length = VEHICLE_LENGTH_M
+        for j, (name_b, lanes_b, (b_lo, b_hi), drawn_b) in enumerate(spans):
+            for name_a, lanes_a, (a_lo, a_hi), drawn_a in spans[:j]:
+                common = sorted(set(lanes_a) & set(lanes_b))
+                lo, hi = b_lo - a_hi, b_hi - a_lo
+                if not (drawn_a or drawn_b) or not common or lo >= length or hi <= -length:
+                    continue  # a pair without ranges is _check_geometry's
+                drawn = drawn_a + drawn_b
+                keys = ", ".join(f"{i} (key {r.key!r}, range {r.span})" for i, r in sorted(drawn, key=lambda d: d[0]))
+                head = f"{where}.randomization.{keys}"
+                if len(drawn) == 1 and drawn[0][1].key.endswith(".x_m"):  # one x range: say which draws fail
+                    other, x_other = (name_a, a_lo) if drawn_b else (name_b, b_lo)
+                    r_lo, r_hi = (float(e) for e in drawn[0][1].ends)
+                    bad = _interval(max(r_lo, x_other - length), r_lo > x_other - length,
+                                    min(r_hi, x_other + length), r_hi < x_other + length)
                     raise ConfigError(
-                        f"{where}.randomization.{i} (key {r.key!r}, value {end}): {exc} (checked in every variant; "
-                        "fix the range, or drop the ranges with randomization: [])"
-                    ) from None
+                        f"{head}: draws in {bad} overlap {other} (x {x_other}) in lane {common[0]} at reset; "
+                        f"vehicles in one lane need centres at least {length} m apart {_FIX_RANGES}"
+                    )
+                gap = 0.0 if lo <= 0.0 <= hi else min(abs(lo), abs(hi))
+                raise ConfigError(
+                    f"{head}: draws can put {name_b} (x {_span(b_lo, b_hi)}, lane {_span(lanes_b[0], lanes_b[-1])}) "
+                    f"and {name_a} (x {_span(a_lo, a_hi)}, lane {_span(lanes_a[0], lanes_a[-1])}) in lane "
+                    f"{common[0]} with centres {gap} m apart at reset; vehicles in one lane need centres at least "
+                    f"{length} m apart {_FIX_RANGES}"
+                )
+
+    def _check_frequency_draws(self, where: str, ranges: dict[str, tuple[int, RandomRange]]) -> None:
+        """Every draw of ``policy_frequency`` divides the draw of ``simulation_frequency``
+        (every integer of their ranges: the divisors of 50 in [5, 10] are 5 and 10 alone).
+
+        :param ranges: the range of each randomized key (index, range).
+        """
+        sim_r, pol_r = ranges.get("simulation_frequency"), ranges.get("policy_frequency")
+        if sim_r is None and pol_r is None:
+            return
+        # integer ranges here: a non-integer end failed its probe (the fields are integers)
+        sims = range(sim_r[1].integers[0], sim_r[1].integers[1] + 1) if sim_r else (self.simulation_frequency,)
+        pols = range(pol_r[1].integers[0], pol_r[1].integers[1] + 1) if pol_r else (self.policy_frequency,)
+        bad = list(itertools.islice(((s, p) for s in sims for p in pols if s % p), 10))
+        if not bad:
+            return
+        drawn = sorted((d for d in (sim_r, pol_r) if d is not None), key=lambda d: d[0])
+        head = f"{where}.randomization." + ", ".join(f"{i} (key {r.key!r}, range {r.span})" for i, r in drawn)
+        if sim_r is None:
+            sim = self.simulation_frequency
+            what = (f"draws {', '.join(str(p) for _, p in bad)} Hz do not divide simulation_frequency {sim} Hz; "
+                    f"allowed: a range of divisors of {sim} alone ({_divisors(sim)})")
+        elif pol_r is None:
+            what = (f"draws {', '.join(str(s) for s, _ in bad)} Hz are not multiples of policy_frequency "
+                    f"{self.policy_frequency} Hz; allowed: a range of its multiples alone")
+        else:
+            what = (f"draws (simulation_frequency, policy_frequency) {', '.join(map(str, bad))} Hz: policy_frequency "
+                    "does not divide simulation_frequency; allowed: ranges where it divides in every draw")
+        raise ConfigError(f"{head}: {what}, or one env per frequency {_FIX_RANGES}")
 
     def _lane_refs(self) -> list[tuple[str, int | None]]:
         refs: list[tuple[str, int | None]] = [("ego.lane", self.ego.lane)]
@@ -424,6 +544,40 @@ class ScenarioConfig:
 
 def _divisors(n: int) -> list[int]:
     return [d for d in range(1, n + 1) if n % d == 0]
+
+
+#: The end of a message refusing a randomization range.
+_FIX_RANGES = "(checked in every variant; fix the range, or drop the ranges with randomization: [])"
+
+
+def _span(lo: float, hi: float) -> str:
+    """``[lo, hi]``, or ``lo`` alone when they are equal (a value that is not drawn)."""
+    return str(lo) if lo == hi else f"[{lo}, {hi}]"
+
+
+def _interval(lo: float, lo_closed: bool, hi: float, hi_closed: bool) -> str:
+    """An interval in the usual notation, e.g. ``[1.0, 5.0)``."""
+    return f"{'[' if lo_closed else '('}{lo}, {hi}{']' if hi_closed else ')'}"
+
+
+def _section_of(data: dict[str, Any], key: str) -> str:
+    """The dotted path of the innermost mapping in ``data`` that holds the dotted ``key``
+    (``"traffic"`` for ``traffic.x_range_m.0``, ``"vehicles.0"`` for ``vehicles.0.x_m``, ``""``
+    for a top-level key); as far as the path exists (a wrong key fails its probe)."""
+    node: Any = data
+    path: list[str] = []
+    section = ""
+    for part in key.split(".")[:-1]:
+        if isinstance(node, dict) and part in node:
+            node = node[part]
+        elif isinstance(node, list) and part.isdigit() and int(part) < len(node):
+            node = node[int(part)]
+        else:
+            break
+        path.append(part)
+        if isinstance(node, dict):
+            section = ".".join(path)
+    return section
 
 
 def set_dotted(data: dict[str, Any], key: str, value: Any) -> None:

@@ -112,6 +112,49 @@ def test_randomization_end_that_overlaps_is_refused() -> None:
         _make("leader-braking", randomization=bad)
 
 
+@pytest.mark.parametrize(("config", "match"), [
+    # both ends clear of the ego at x 0, the interior not
+    ({"randomization": [{"key": "vehicles.0.x_m", "low": -20.0, "high": 20.0}]},
+     r"randomization\.0 \(key 'vehicles\.0\.x_m', range \[-20\.0, 20\.0\]\): draws in \(-5\.0, 5\.0\) overlap ego "
+     r"\(x 0\.0\) in lane 0"),
+    # each range clear of the other's nominal value, not of its draws
+    ({"vehicles": [{"lane": 0, "x_m": 30.0}], "randomization": [{"key": "vehicles.0.x_m", "low": 20.0, "high": 30.0},
+                                                                 {"key": "ego.x_m", "low": 0.0, "high": 18.0}]},
+     r"randomization\.0 .*, 1 \(key 'ego\.x_m', range \[0\.0, 18\.0\]\): draws can put vehicles\.0 .* and ego .* "
+     r"in lane 0 with centres 2\.0 m apart"),
+    # lanes 0 and 2 are clear of the ego's lane 1 at the same x, lane 1 is not
+    ({"road": {"lanes": 3}, "ego": {"lane": 1}, "vehicles": [{"lane": 0, "x_m": 0.0}],
+      "randomization": [{"key": "vehicles.0.lane", "low": 0, "high": 2, "integer": True}]},
+     r"randomization\.0 \(key 'vehicles\.0\.lane', range \[0, 2\]\): draws can put vehicles\.0 .* in lane 1"),
+    ({"randomization": [{"key": "policy_frequency", "low": 5, "high": 10, "integer": True}]},
+     r"randomization\.0 \(key 'policy_frequency', range \[5, 10\]\): draws 6, 7, 8, 9 Hz do not divide "
+     r"simulation_frequency 50 Hz"),
+    ({"randomization": [{"key": "simulation_frequency", "low": 40, "high": 50, "integer": True}]},
+     r"draws 41, 42, .* Hz are not multiples of policy_frequency 10 Hz"),
+    # coupled ends of one section, each valid with the other nominal
+    ({"randomization": [{"key": "metrics.comfort_accel_mps2.0", "low": -1.5, "high": -0.5},
+                        {"key": "metrics.hard_accel_mps2.0", "low": -1.96, "high": -1.0}]},
+     r"randomization\.0, 1 \(drawn together: metrics\.comfort_accel_mps2\.0 = -1\.5, metrics\.hard_accel_mps2\.0 = -1\.0\): "
+     r".*comfort band \[-1\.5, 0\.981\] must lie inside"),
+], ids=["x-interior", "two-x-ranges", "lane-range", "policy-frequency", "simulation-frequency", "coupled-bands"])
+def test_randomization_whose_interior_or_joint_draws_are_invalid_is_refused(config, match) -> None:
+    """Only each range's ends were probed: these were accepted, then a random reset raised, and
+    gym.make at random (highway-env resets once, unseeded, in __init__)."""
+    base = {"vehicles": [{"lane": 0, "x_m": 30.0, "speed_mps": 20.0}], "event_time_from": None}
+    with pytest.raises(ConfigError, match=match):
+        _make("leader-braking", **{**base, **config})
+
+
+def test_randomization_with_valid_draws_only_is_accepted_and_every_reset_works() -> None:
+    ranges = [{"key": "vehicles.0.x_m", "low": -20.0, "high": -5.0}, {"key": "ego.x_m", "low": 0.0, "high": 10.0},
+              {"key": "policy_frequency", "low": 1, "high": 2, "integer": True},
+              {"key": "metrics.comfort_accel_mps2.0", "low": -1.5, "high": -0.5}]
+    env = _make("leader-braking", vehicles=[{"lane": 0, "x_m": -20.0}], event_time_from=None, randomization=ranges,
+                randomized=True, duration_s=1.0)
+    for seed in range(20):
+        env.reset(seed=seed)
+
+
 def test_a_draw_keeps_its_ranges_and_lies_inside_them() -> None:
     """``drawn`` validates the drawn config as a whole but does not probe its ranges again;
     the draw still carries them (``randomized`` and ``randomization`` are unchanged)."""
