@@ -120,6 +120,22 @@ def test_a_randomized_id_refuses_randomized_false() -> None:
     assert gym.make("av_mpc_env/cut-in-randomized-v0", config={"randomized": True}).unwrapped.cfg.randomized
 
 
+def test_a_randomized_id_refuses_randomized_false_in_later_edits_too() -> None:
+    """configure() and an edit of env.unwrapped.config accepted it: the -randomized-v0 env gave
+    the nominal episode at every seed."""
+    env = gym.make("av_mpc_env/cut-in-randomized-v0")
+    with pytest.raises(ConfigError, match=r"config\.randomized: False conflicts .* use av_mpc_env/cut-in-v0"):
+        env.unwrapped.configure({"randomized": False})
+    env.unwrapped.config["randomized"] = False
+    with pytest.raises(ConfigError, match=r"env\.unwrapped\.config: config\.randomized: False conflicts"):
+        env.reset(seed=0)
+    env.reset(seed=0)  # both edits were undone
+    assert env.unwrapped.cfg.randomized and env.unwrapped.config["randomized"] is True
+    plain = gym.make("av_mpc_env/cut-in-v0")  # the plain id has no variant to contradict
+    plain.unwrapped.configure({"randomized": True})
+    assert plain.unwrapped.base_cfg.randomized
+
+
 def test_numpy_scalars_are_numbers() -> None:
     cfg = load_scenario_config("cut-in", {"road": {"lanes": np.int64(3)}, "ego": {"actuator": {"tau_s": np.float32(0.25)}}})
     assert type(cfg.road.lanes) is int and cfg.road.lanes == 3

@@ -80,13 +80,9 @@ class ScenarioEnv(AbstractEnv):
         if not isinstance(config, (dict, type(None))):
             raise ConfigError(f"config: expected a mapping of overrides (or None), got {type(config).__name__} {config!r}")
         self._overrides = dict(config or {})
+        self._id_randomized = randomized
         if randomized is not None:
-            if self._overrides.get("randomized", randomized) != randomized:
-                raise ConfigError(
-                    f"config.randomized: {self._overrides['randomized']!r} conflicts with the env id's variant "
-                    f"(randomized={randomized}); use av_mpc_env/{self.scenario_name}"
-                    f"{'' if randomized else '-randomized'}-v0 instead"
-                )
+            self._check_variant(self._overrides)
             self._overrides["randomized"] = randomized
         self.base_cfg = load_scenario_config(self.scenario_name, self._overrides)
         self.cfg = self.base_cfg
@@ -105,12 +101,26 @@ class ScenarioEnv(AbstractEnv):
             config.update(to_dict(load_scenario_config(cls.scenario_name)))
         return config
 
+    def _check_variant(self, overrides: dict[str, Any]) -> None:
+        """Refuse ``randomized`` overrides that contradict the env id's variant (``randomized=``
+        of the constructor, which the ``-randomized-v0`` ids pass): in the constructor and in
+        every later edit (``configure``, ``env.unwrapped.config``), where the env would keep its
+        id and give the nominal episode at every seed."""
+        variant = getattr(self, "_id_randomized", None)  # set first thing in __init__; None: the plain id
+        if variant is not None and overrides.get("randomized", variant) != variant:
+            raise ConfigError(
+                f"config.randomized: {overrides['randomized']!r} conflicts with the env id's variant "
+                f"(randomized={variant}); use av_mpc_env/{self.scenario_name}"
+                f"{'' if variant else '-randomized'}-v0 instead"
+            )
+
     def configure(self, config: dict[str, Any] | None) -> None:
         """Merge ``config`` into the scenario config (validated); takes effect at reset."""
         if not isinstance(config, (dict, type(None))):
             raise ConfigError(f"config: expected a mapping of overrides (or None), got {type(config).__name__} {config!r}")
         if config:
             merged = deep_merge(self._overrides, config)
+            self._check_variant(merged)
             render_before = getattr(getattr(self, "base_cfg", None), "render", None)
             self.base_cfg = load_scenario_config(self.scenario_name, merged)  # raises before any change
             self._overrides = merged
