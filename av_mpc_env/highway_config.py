@@ -40,19 +40,26 @@ def highway_config(c: ScenarioConfig) -> dict[str, Any]:
 def config_edits(config: dict[str, Any], synced: dict[str, Any]) -> dict[str, Any]:
     """The overrides that the edits of ``config`` since it was ``synced`` ask for.
 
-    :raises ConfigError: a key was deleted, or an edited key is not a setting of the env (it
-        would be ignored).
+    An edit of highway-env's ``screen_width`` (a :data:`RENDER_KEYS` key) and one inside our
+    ``render`` entry before the same reset both apply: the ``render`` entry is the whole
+    section, so the highway-env keys go on top of it (taken the other way round, the entry
+    replaced the ``screen_width`` edit without a word).
+
+    :raises ConfigError: a key was deleted, an edited key is not a setting of the env (it
+        would be ignored), or a highway-env key and our ``render`` entry were both set to
+        different values of one field.
     """
     removed = sorted(set(synced) - set(config))
     if removed:
         raise ConfigError(f"key(s) {removed} were deleted; change settings with "
                           "env.unwrapped.configure({...}) or gym.make(id, config={...})")
     overrides: dict[str, Any] = {}
+    render_keys: dict[str, Any] = {}
     for key, value in config.items():
         if key in synced and synced[key] == value:
             continue
         if key in RENDER_KEYS:
-            overrides.setdefault("render", {})[RENDER_KEYS[key]] = value
+            render_keys[key] = value
         elif key in SCENARIO_KEYS and key != "scenario":
             overrides[key] = value
         elif key not in LIVE_KEYS:
@@ -61,4 +68,20 @@ def config_edits(config: dict[str, Any], synced: dict[str, Any]) -> dict[str, An
                 f"settings: {', '.join(sorted(SCENARIO_KEYS - {'scenario'}))}; "
                 "set them with env.unwrapped.configure({...}) or gym.make(id, config={...})"
             )
+    if render_keys:
+        render = overrides.get("render")
+        if render is not None and not isinstance(render, dict):
+            return overrides  # validation refuses the entry itself (expected a mapping)
+        render = dict(render or {})
+        before = synced.get("render")
+        for key, value in render_keys.items():
+            name = RENDER_KEYS[key]
+            edited = name in render and isinstance(before, dict) and to_dict(render[name]) != to_dict(before.get(name))
+            if edited and to_dict(render[name]) != to_dict(value):  # the same value twice is one edit
+                raise ConfigError(
+                    f"[{key!r}] = {value!r} and ['render'][{name!r}] = {render[name]!r} were both edited; "
+                    "they are one setting: edit one of them"
+                )
+            render[name] = value
+        overrides["render"] = render
     return overrides

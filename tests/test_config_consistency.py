@@ -149,6 +149,25 @@ def test_a_stop_line_beyond_the_road_is_refused() -> None:
         _make("stop-line", stop_line={"x_m": 5000.0}, randomization=[])
 
 
+def test_screen_width_and_a_render_edit_before_one_reset_both_apply() -> None:
+    """The edited render entry replaced the whole render override, dropping screen_width."""
+    env = gym.make(av_mpc_env.env_id("cut-in"))
+    env.reset(seed=0)
+    env.unwrapped.config["screen_width"] = 400  # highway-env's key
+    env.unwrapped.config["render"]["scaling"] = 3.0  # nested, in our section
+    env.reset(seed=0)
+    render = env.unwrapped.cfg.render
+    assert (render.screen_width, render.scaling) == (400, 3.0) and env.unwrapped.config["screen_width"] == 400
+    env.unwrapped.config["screen_height"] = 300
+    env.unwrapped.config["render"]["screen_height"] = 250  # one setting, two values: refused, undone
+    with pytest.raises(ConfigError, match=r"\['screen_height'\] = 300 and \['render'\]\['screen_height'\] = 250"):
+        env.reset(seed=0)
+    env.unwrapped.config["screen_height"] = 300
+    env.unwrapped.config["render"]["screen_height"] = 300  # the same value twice: one edit
+    env.reset(seed=0)
+    assert env.unwrapped.cfg.render.screen_height == 300
+
+
 def test_render_size_edits_after_the_first_frame_take_effect_at_reset() -> None:
     env = gym.make(av_mpc_env.env_id("cut-in"), render_mode="rgb_array")
     env.reset(seed=0)
