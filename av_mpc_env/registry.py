@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
+from gymnasium.envs.registration import parse_env_id
 from highway_env.envs.common.abstract import AbstractEnv
 
 from av_mpc_env.config import ConfigError, deep_merge, from_dict, load_yaml
@@ -112,7 +113,16 @@ def register_scenario(
 
 
 def ensure_registered(entry: ScenarioEntry) -> None:
-    """Register ``entry`` unless the same entry is registered already (idempotent)."""
+    """Register ``entry`` unless the same entry is registered already (idempotent).
+
+    Atomic: every check comes first (the config, that gymnasium accepts both ids, that no
+    other scenario owns them), so a refused entry leaves neither a name nor an id behind.
+
+    :raises ConfigError: invalid config; ``entry.name`` taken by other content; a name whose
+        ids gymnasium refuses (e.g. with a space) or that are another scenario's (the name
+        ``cut-in-randomized``: its id ``av_mpc_env/cut-in-randomized-v0`` is cut-in's
+        randomized one).
+    """
     old = _SCENARIOS.get(entry.name)
     if old is not None:
         if (old.data, old.entry_point) != (entry.data, entry.entry_point):
@@ -122,15 +132,55 @@ def ensure_registered(entry: ScenarioEntry) -> None:
             )
         return
     from_dict(ScenarioConfig, entry.data, where=Path(entry.source).name)  # fail at registration
+    new_ids = {gid: kwargs for gid, kwargs in _gym_ids(entry) if not _is_own_id(gid, kwargs, entry)}
     _SCENARIOS[entry.name] = entry
+    try:
+        for gid, kwargs in new_ids.items():
+            gym.register(id=gid, entry_point=entry.entry_point, kwargs=kwargs)
+    except Exception:  # not expected after the checks; undo so that a retry is not half-registered
+        del _SCENARIOS[entry.name]
+        for gid in new_ids:
+            gym.registry.pop(gid, None)
+        raise
+
+
+def _gym_ids(entry: ScenarioEntry) -> list[tuple[str, dict[str, Any]]]:
+    """``(id, kwargs)`` of the two gymnasium ids of ``entry``, checked to be valid ids that
+    gymnasium reads back as this scenario's name, version 0."""
+    ids = []
     for randomized in (False, True):
+        name = f"{entry.name}{'-randomized' if randomized else ''}"
+        gid = f"{NAMESPACE}/{name}-v0"
+        try:
+            parsed = parse_env_id(gid)
+        except gym.error.Error:
+            parsed = None
+        if parsed != (NAMESPACE, name, 0):
+            raise ConfigError(
+                f"{entry.source}: scenario name {entry.name!r} gives the gymnasium id {gid!r}, which gymnasium "
+                "cannot register; use letters, digits, '_', '-' and '.' (e.g. 'my-merge')"
+            )
         kwargs: dict[str, Any] = {"scenario": entry.name}
         if randomized:
             kwargs["randomized"] = True
-        gid = f"{NAMESPACE}/{entry.name}{'-randomized' if randomized else ''}-v0"
-        if gid in gym.registry:  # e.g. a module reload: keep gymnasium's entry
-            continue
-        gym.register(id=gid, entry_point=entry.entry_point, kwargs=kwargs)
+        ids.append((gid, kwargs))
+    return ids
+
+
+def _is_own_id(gid: str, kwargs: dict[str, Any], entry: ScenarioEntry) -> bool:
+    """``gid`` is registered already as this entry's id (e.g. after a module reload: keep
+    gymnasium's entry); False if it is free. Another scenario's id raises."""
+    spec = gym.registry.get(gid)
+    if spec is None:
+        return False
+    if spec.kwargs == kwargs and spec.entry_point == entry.entry_point:
+        return True
+    owner = spec.kwargs.get("scenario", spec.entry_point)
+    variant = " randomized" if spec.kwargs.get("randomized") else ""
+    raise ConfigError(
+        f"{entry.source}: scenario name {entry.name!r} needs the id {gid!r}, which is already the{variant} id of "
+        f"scenario {owner!r}; give it another name (its 'scenario:' key, or register_scenario(..., name=...))"
+    )
 
 
 def resolve_scenario(ref: str, base_dir: str | Path | None = None) -> tuple[str, str | None]:

@@ -58,6 +58,28 @@ def test_register_file_name_from_stem_and_idempotent(tmp_path) -> None:
         register_scenario(other, "reg-file")
 
 
+def test_a_name_whose_ids_are_taken_or_malformed_registers_nothing() -> None:
+    """``cut-in-randomized`` was registered, but its id is cut-in's randomized one, which
+    gym.make kept building; ``my merge`` failed in gymnasium after the name was taken, so a
+    second call returned it with no id."""
+    with pytest.raises(ConfigError, match=r"scenario name 'cut-in-randomized' needs the id "
+                                          r"'av_mpc_env/cut-in-randomized-v0', which is already the randomized id of "
+                                          r"scenario 'cut-in'"):
+        register_scenario(_short("cut-in-randomized"))
+    assert "cut-in-randomized" not in av_mpc_env.scenario_names()
+    assert gym.spec("av_mpc_env/cut-in-randomized-v0").kwargs == {"scenario": "cut-in", "randomized": True}
+    assert register_scenario(_short("reg-pair-randomized")) == "reg-pair-randomized"
+    with pytest.raises(ConfigError, match=r"'reg-pair' needs the id 'av_mpc_env/reg-pair-randomized-v0', which is "
+                                          r"already the id of scenario 'reg-pair-randomized'"):
+        register_scenario(_short("reg-pair"))
+    for _ in range(2):  # refused the second time too: nothing was left behind
+        with pytest.raises(ConfigError, match=r"'my merge' gives the gymnasium id 'av_mpc_env/my merge-v0', which "
+                                              "gymnasium cannot register"):
+            register_scenario(_short("my merge"))
+    assert "my merge" not in av_mpc_env.scenario_names() and "reg-pair" not in av_mpc_env.scenario_names()
+    assert not [gid for gid in gym.registry if "my merge" in gid or gid.startswith("av_mpc_env/reg-pair-v0")]
+
+
 def test_register_validates_now() -> None:
     with pytest.raises(ConfigError, match=r"ego\.speed_mps: -1\.0 is out of range"):
         register_scenario(_short("reg-bad", ego={"speed_mps": -1.0}))
