@@ -5,7 +5,7 @@ Every config section is a frozen dataclass whose fields carry their allowed rang
 :class:`ConfigError` naming the key path, the bad value and what is allowed, for
 
 * an unknown key (listing the known keys),
-* a wrong type (``speed_mps: "fast"``),
+* a wrong type (``speed_mps: "fast"``, a section given as ``null``),
 * a value out of range (``tau_s: -0.1``) or not among the allowed choices,
 * a float that is NaN or infinite (every float field must be finite unless its
   :func:`spec` says ``finite=False``),
@@ -209,6 +209,12 @@ def _convert(tp: Any, value: Any, path: str) -> Any:
         inner = [a for a in args if a is not type(None)]
         return _convert(inner[0], value, path)
     if isinstance(tp, type) and dataclasses.is_dataclass(tp):  # a class, not an instance
+        if value is None:  # from_dict reads a whole config of None as {}; a section of None is refused:
+            # merged over a scenario it replaced the scenario's section with the class defaults
+            raise ConfigError(
+                f"{path}: expected a mapping, got None; leave the key out to keep the section as it is "
+                "(the scenario's, or the defaults)"
+            )
         return from_dict(tp, value, path)
     if origin is dict:
         if not isinstance(value, dict) or not all(isinstance(k, str) for k in value):

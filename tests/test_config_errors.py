@@ -40,6 +40,20 @@ def test_out_of_range_names_the_range() -> None:
         _make(observation={"type": "pixels"})
 
 
+@pytest.mark.parametrize("section", ["ego", "road", "stop_line", "traffic", "render"])
+def test_a_section_of_none_is_refused(section) -> None:
+    """from_dict read None as {}: ``ego: None`` replaced the scenario's ego (20 m/s in
+    leader-braking) with the class defaults (11.11 m/s)."""
+    with pytest.raises(ConfigError, match=rf"leader-braking\.yaml\.{section}: expected a mapping, got None; leave the "
+                                          "key out to keep the section as it is"):
+        gym.make("av_mpc_env/leader-braking-v0", config={section: None})
+    env = gym.make("av_mpc_env/leader-braking-v0")
+    with pytest.raises(ConfigError, match=rf"\.{section}: expected a mapping, got None"):
+        env.unwrapped.configure({section: None})
+    assert env.unwrapped.base_cfg.ego.speed_mps == 20.0
+    assert av_mpc_env.load_scenario_config("leader-braking", {"task": {"target_lane": None}}).task.target_lane is None
+
+
 def test_policy_frequency_must_divide_simulation_frequency() -> None:
     with pytest.raises(ConfigError, match=r"policy_frequency: 7 Hz does not divide simulation_frequency 50 Hz"):
         _make(policy_frequency=7)
