@@ -83,7 +83,13 @@ class SceneObservation(ObservationType):
 
 
 def scene_observation(road: ScenarioRoad, ego: LaggedVehicle, cfg: ScenarioConfig) -> dict[str, np.ndarray]:
-    """The ``scene`` Dict (:mod:`av_mpc_env.scene`) of ``ego`` on ``road`` now."""
+    """The ``scene`` Dict (:mod:`av_mpc_env.scene`) of ``ego`` on ``road`` now.
+
+    Without a stop line (``stop_line.enabled: false``) its row is all zero, as an absent
+    vehicle's is: a disabled line's ``x_m`` is not checked against the road (a config without
+    a line keeps the default 200 m, also on a shorter road), so reporting it could leave the
+    observation space (``x_m: 5000`` on a 1000 m road), and it describes nothing on the road.
+    """
     ego_row = np.array(
         [
             ego.position[0],
@@ -106,11 +112,12 @@ def scene_observation(road: ScenarioRoad, ego: LaggedVehicle, cfg: ScenarioConfi
         row[:] = (1.0, v.position[0], v.position[1], _wrap(v.heading), v.speed,
                   getattr(v, "accel_mps2", 0.0), road.lane_of(v.position[1]), v.LENGTH, v.WIDTH)
     stop_line = road.stop_line
+    stop_row = (1.0, stop_line.x_m, float(road.light_red)) if stop_line.enabled else (0.0, 0.0, 0.0)
     return {
         "ego": ego_row,
         "vehicles": vehicles,
         "lanes": road.lanes_table(),
-        "stop_line": np.array([float(stop_line.enabled), stop_line.x_m, float(road.light_red)], dtype=np.float64),
+        "stop_line": np.array(stop_row, dtype=np.float64),
         "task": np.array(task_row(cfg), dtype=np.float64),
         "time": np.array([road.time_s], dtype=np.float64),
     }

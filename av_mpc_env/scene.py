@@ -13,7 +13,7 @@ ego        (len(EGO),)  :data:`EGO_FIELDS`
 vehicles   (V, len(VEH)) :data:`VEHICLE_FIELDS`, one row per other vehicle within the
                         perception range, nearest first; absent rows are all zero
 lanes      (L, 3)       :data:`LANE_FIELDS`, lane 0 first
-stop_line  (3,)         :data:`STOP_LINE_FIELDS`
+stop_line  (3,)         :data:`STOP_LINE_FIELDS`; all zero without a stop line
 task       (3,)         :data:`TASK_FIELDS`
 time       (1,)         elapsed time [s]: simulation steps / ``simulation_frequency``
                         (= decision steps / ``policy_frequency`` at every observation)
@@ -61,7 +61,7 @@ VEHICLE_FIELDS: tuple[str, ...] = (
 )
 LANE_FIELDS: tuple[str, ...] = ("center_y_m", "width_m", "speed_limit_mps")
 STOP_LINE_FIELDS: tuple[str, ...] = (
-    "present",  # 1 if the scenario has a stop line
+    "present",  # 1 if the scenario has a stop line (else the row is all zero)
     "x_m",  # position of the line along the road (front bumper must stay behind it)
     "red",  # 1 while the light is red
 )

@@ -149,6 +149,19 @@ def test_a_stop_line_beyond_the_road_is_refused() -> None:
         _make("stop-line", stop_line={"x_m": 5000.0}, randomization=[])
 
 
+def test_a_disabled_stop_line_is_an_all_zero_row_inside_the_space() -> None:
+    """A disabled line's x_m is not checked against the road, and the scene observation
+    reported it: x_m 5000 on a 1000 m road was outside the observation space."""
+    from gymnasium.utils.env_checker import check_env
+
+    env = _make(observation={"type": "scene"}, stop_line={"enabled": False, "x_m": 5000.0})
+    obs, _ = env.reset(seed=0)
+    assert env.observation_space.contains(obs) and obs["stop_line"].tolist() == [0.0, 0.0, 0.0]
+    check_env(env.unwrapped, skip_render_check=True)
+    lined = gym.make("av_mpc_env/stop-line-v0", config={"observation": {"type": "scene"}})
+    assert lined.reset(seed=0)[0]["stop_line"].tolist() == [1.0, 150.0, 1.0]  # an enabled line as before
+
+
 def test_screen_width_and_a_render_edit_before_one_reset_both_apply() -> None:
     """The edited render entry replaced the whole render override, dropping screen_width."""
     env = gym.make(av_mpc_env.env_id("cut-in"))
