@@ -172,6 +172,10 @@ class TaskConfig:
     desired_speed_mps: float | None = spec(None, lo=0.0, hi=MAX_SPEED_MPS, doc="None: the speed limit")
 
 
+#: The fields ``event_time_from`` may name: times of the episode [s since reset] (a segment's or
+#: a lane change's ``t_s``, ``stop_line.green_after_s``).
+EVENT_TIME_FIELDS = ("t_s", "green_after_s")
+
 #: Config keys (and sections) that shape the observation or action space: not randomizable.
 SPACE_KEYS = ("duration_s", "road.lanes", "road.lane_width_m", "road.length_m", "observation", "action.lateral")
 
@@ -293,14 +297,22 @@ class ScenarioConfig:
         self._check_randomization(where)
 
     def _check_event_time_from(self, where: str) -> None:
+        """``event_time_from`` names an existing key (or an item past the end of a list) whose
+        field is a time of the episode (:data:`EVENT_TIME_FIELDS`): a number alone is not
+        enough, ``vehicles.0.lane`` (0) would be read as an event at 0 s."""
         try:
             value = self._event_time_value()
         except ConfigError as exc:
             raise ConfigError(f"{where}.event_time_from: {exc}") from None
-        if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))):
+        if self.event_time_from is None:
+            return
+        field_name = self.event_time_from.rsplit(".", 1)[-1]
+        if field_name not in EVENT_TIME_FIELDS or (value is not None and not isinstance(value, (int, float))):
+            got = f"{value!r}" if value is not None else f"field {field_name!r}"
             raise ConfigError(
-                f"{where}.event_time_from: {self.event_time_from!r} is {value!r}; it must name a time in seconds "
-                "(e.g. vehicles.0.lane_changes.0.t_s, vehicles.0.timeline.0.t_s, stop_line.green_after_s)"
+                f"{where}.event_time_from: {self.event_time_from!r} is {got}, not a time of the episode; it must "
+                "name a time in seconds, the field t_s of a timeline segment or lane change, or "
+                "stop_line.green_after_s (e.g. vehicles.0.lane_changes.0.t_s, vehicles.0.timeline.0.t_s)"
             )
 
     def _event_time_value(self) -> Any:

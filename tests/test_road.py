@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 
 import gymnasium as gym
 import numpy as np
@@ -85,3 +86,16 @@ def test_event_time_from_config_follows_the_draw() -> None:
         av_mpc_env.load_scenario_config("cut-in", {"event_time_from": "vehicles.0.lane_chnges.0.t_s"})
     with pytest.raises(ConfigError, match="must name a time in seconds"):
         av_mpc_env.load_scenario_config("cut-in", {"event_time_from": "road"})
+
+
+@pytest.mark.parametrize("key", ["vehicles.0.lane", "vehicles.0.x_m", "ego.actuator.tau_s"])
+def test_event_time_from_must_name_a_time_of_the_episode(key) -> None:
+    """A number was enough: ``vehicles.0.lane`` (lane 1) was read as an event at 1 s; also
+    with no such vehicle (``vehicles: []``), where the key falls back to event_time_s."""
+    with pytest.raises(ConfigError, match=rf"event_time_from: '{re.escape(key)}' is .*not a time of the episode; "
+                                          "it must name a time in seconds, the field t_s"):
+        av_mpc_env.load_scenario_config("cut-in", {"event_time_from": key})
+    if key.startswith("vehicles"):
+        with pytest.raises(ConfigError, match="not a time of the episode"):
+            av_mpc_env.load_scenario_config("cut-in", {"event_time_from": key, "vehicles": [], "randomization": []})
+    assert av_mpc_env.load_scenario_config("leader-braking").event_start_s == 5.0  # a segment's t_s
