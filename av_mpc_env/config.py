@@ -124,7 +124,9 @@ def check_field(cls: type, name: str, value: Any, path: str) -> Any:
 def _over_section_default(f: dataclasses.Field, value: Any) -> Any:
     """A partial mapping for a section whose default differs from its class's defaults (e.g.
     a scripted vehicle's ``actuator``, ``ideal``) fills in from the section's default, not the
-    class's: ``traffic.actuator: {tau_s: 0.3}`` must not switch the model to ``first_order``."""
+    class's: ``traffic.actuator: {accel_limits_mps2: [-4, 3]}`` stays ``ideal``, and
+    ``{tau_s: 0.3}`` is refused (``ideal`` has no lag) instead of switching the model to
+    ``first_order``."""
     if isinstance(value, dict):
         default = _own_section_default(f)
         if default is not None:

@@ -84,6 +84,41 @@ def test_jerk_limits_that_apply_are_accepted_and_act() -> None:
     assert np.max(np.abs(np.diff(env.unwrapped.episode_trace()["accel_mps2"]))) / 0.02 <= 1.0 + 1e-9
 
 
+def test_the_readmes_partial_section_example_holds() -> None:
+    """The README's example of a partial section (``traffic.actuator: {tau_s: 0.3}`` "stays
+    ideal") was itself refused: an ideal actuator has no lag."""
+    import re
+    from pathlib import Path
+
+    import yaml
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    example = re.search(r"`traffic\.actuator: (\{[^`]*\})` stays `ideal`", readme)
+    assert example, "README lost its partial-section example"
+    cfg = load_scenario_config("leader-braking", {"traffic": {"count": 1, "actuator": yaml.safe_load(example.group(1))}})
+    assert cfg.traffic.actuator.model == "ideal"
+    with pytest.raises(ConfigError, match=r"traffic\.actuator\.tau_s: 0\.3 has no effect with model 'ideal'"):
+        load_scenario_config("leader-braking", {"traffic": {"count": 1, "actuator": {"tau_s": 0.3}}})
+
+
+def test_the_readmes_reward_formula_is_the_codes() -> None:
+    """The README's formula left out the cap of the speed term, min(v / v_desired, 1)."""
+    import re
+    from pathlib import Path
+
+    from av_mpc_env.env_config import RewardConfig
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    formula = re.search(r"The reward \(for RL[^)]*\) is\s+`([^`]*)`", readme)
+    assert formula, "README lost its reward formula"
+    w = RewardConfig()
+    assert w.overrun == 1.0  # written without its weight
+    assert formula.group(1) == (
+        f"{w.speed:g} min(v/v_desired, 1) - {w.collision:g} crashed - {w.comfort:g} dist(a, comfort band) - "
+        f"{w.jerk:g} dist(jerk, band) - overrun - {w.offroad:g} off_road - {w.lane:g} |lane - target lane|"
+    )
+
+
 def test_a_partial_actuator_section_keeps_the_sections_model() -> None:
     """``traffic.actuator: {tau_s: ...}`` used to switch traffic to first_order (the class's
     default) instead of keeping the section's ideal actuator."""
