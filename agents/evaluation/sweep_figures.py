@@ -51,7 +51,7 @@ import numpy as np
 
 from agents.evaluation.figures import drawn_or_kept
 from agents.evaluation.results import ResultsDir, safe_name
-from agents.evaluation.sweep import COLUMN_PREFIX, override_at, parse_axes
+from agents.evaluation.sweep import COLUMN_PREFIX, SweepAxis, override_at, parse_axes
 from av_mpc_env.config import deep_merge
 from av_mpc_env.env_config import EgoConfig
 
@@ -110,13 +110,20 @@ def _cell_agent_config(res: ResultsDir, agent: str, cell: dict[str, Any]) -> tup
     cfg = res.saved_config(f"agent-{agent}")
     swept = False
     for col, value in cell.items():
-        if not col.startswith(COLUMN_PREFIX + "agent") or value is None:
-            continue
-        (axis,) = parse_axes({col[len(COLUMN_PREFIX):]: [value]})
-        if axis.agent_label in (None, agent) and axis.path.split(".")[0] in ("actuator", "actuator_tau_s"):
+        axis = _lag_model_axis(col)
+        if axis is not None and value is not None and axis.agent_label in (None, agent):
             cfg = deep_merge(cfg, override_at(cfg, axis.path, value))
             swept = True
     return cfg, swept
+
+
+def _lag_model_axis(column: str) -> SweepAxis | None:
+    """The sweep axis of a CSV column if it sets an agent's lag model (``actuator_tau_s`` or
+    anything under ``actuator``), else None."""
+    if not column.startswith(COLUMN_PREFIX + "agent"):
+        return None
+    (axis,) = parse_axes({column[len(COLUMN_PREFIX):]: [None]})
+    return axis if axis.path.split(".")[0] in ("actuator", "actuator_tau_s") else None
 
 
 def _lag_model_s(cfg: dict[str, Any]) -> float | None:
@@ -241,7 +248,7 @@ def _heatmap_figure(scenario: str, agent: str, sel: list[dict[str, Any]], ycol: 
 
 def _degradation(res: ResultsDir, out_dir: Path, scenario: str, cells: list[dict[str, Any]],
                  cols: list[str], draw: bool) -> list[Path]:
-    rest = [c for c in cols if c != TRUE_TAU and not (c.startswith(COLUMN_PREFIX + "agent") and c.endswith("tau_s"))]
+    rest = [c for c in cols if c != TRUE_TAU and _lag_model_axis(c) is None]  # the lag model: curves, not figures
     files = []
     for suffix, title, sel in _groups(cells, rest):
         out = out_dir / f"degradation_{safe_name(scenario)}{suffix}.png"
