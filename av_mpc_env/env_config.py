@@ -32,6 +32,9 @@ ROAD_START_X_M = -300.0
 ROAD_END_MARGIN_M = 50.0
 #: Body length of every vehicle (highway-env's) [m]: closer centres in one lane overlap.
 VEHICLE_LENGTH_M = float(Vehicle.LENGTH)
+#: ``reward.band_samples``: which simulation steps of a decision the reward's comfort and
+#: jerk terms read (:func:`av_mpc_env.rewards.reward_terms`).
+BAND_SAMPLES = ("last", "decision_mean")
 
 
 @dataclass(frozen=True)
@@ -152,7 +155,9 @@ class RewardConfig:
     """Weights of the reward terms (for RL training; MPC agents do not use it). Per decision
     step (:mod:`av_mpc_env.rewards`): ``speed * min(v / v_desired, 1) - collision * crashed
     - comfort * dist(a, comfort band) - jerk * dist(j, jerk band) - overrun * stop_line_overrun_m
-    - offroad * off_road - lane * |lane - task.target_lane|``."""
+    - offroad * off_road - lane * |lane - task.target_lane|``, and which simulation steps of
+    the decision the two band terms read (``band_samples``, see :func:`~av_mpc_env.rewards.
+    reward_terms`)."""
 
     speed: float = spec(0.1, lo=0.0)
     collision: float = spec(10.0, lo=0.0)
@@ -161,6 +166,13 @@ class RewardConfig:
     overrun: float = spec(1.0, lo=0.0)
     offroad: float = spec(5.0, lo=0.0)
     lane: float = spec(0.05, lo=0.0, doc="penalty per step away from task.target_lane")
+    # "last" stays the default: the shipped RL models were trained on it and the published
+    # returns (docs/results) were computed with it
+    band_samples: str = spec(
+        "last", choices=BAND_SAMPLES,
+        doc="the comfort and jerk terms: the band distance of the decision's last simulation step "
+        "(last) or its mean over the decision's simulation steps (decision_mean) [m/s^2, m/s^3]",
+    )
 
 
 @dataclass(frozen=True)

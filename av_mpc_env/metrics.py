@@ -164,6 +164,11 @@ class MetricsRecorder:
         """The latest value of one :data:`TRACE_FIELDS` column."""
         return float(self._data[self._n - 1, _COL[field]])
 
+    def recent(self, field: str, n: int) -> np.ndarray:
+        """The latest ``n`` values of one :data:`TRACE_FIELDS` column, oldest first (fewer
+        while fewer are recorded); a view, not a copy."""
+        return self._data[max(self._n - n, 0) : self._n, _COL[field]]
+
     def trace(self) -> dict[str, np.ndarray]:
         """The per-step trace as named columns (copies), shape (n_samples,) each."""
         return {name: self._data[: self._n, i].copy() for i, name in enumerate(TRACE_FIELDS)}
@@ -214,6 +219,11 @@ def _ttc(gap_m: float, closing_mps: float) -> float:
 def band_distance(x: float, band: tuple[float, float]) -> float:
     """Distance of a scalar to the band [lo, hi] (0 inside it)."""
     return float(_band_distance(np.asarray(x), band))
+
+
+def mean_band_distance(x: np.ndarray, band: tuple[float, float]) -> float:
+    """Mean over the samples ``x`` of their distance to the band [lo, hi] (0 inside it)."""
+    return float(np.mean(_band_distance(np.asarray(x), band)))
 
 
 def _band_distance(x: np.ndarray, band: tuple[float, float]) -> np.ndarray:

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import math
 
+import gymnasium as gym
 import numpy as np
 import pytest
 
-from av_mpc_env.env_config import MetricsConfig
+import av_mpc_env
+from av_mpc_env.env_config import MetricsConfig, ScenarioConfig
 from av_mpc_env.metrics import METRIC_NAMES, MetricsRecorder, StepSample
 
 DT = 0.02
@@ -71,3 +73,35 @@ def test_gaps_ttc_and_overrun() -> None:
     assert m["min_front_gap_m"] == pytest.approx(11.0)
     assert m["min_ttc_s"] == pytest.approx(11.0)  # closing at 1 m/s
     assert m["stop_line_overrun_m"] == pytest.approx(0.7)
+
+
+def _bang_bang_reward_terms(band_samples: str | None) -> tuple[list[dict[str, float]], dict[str, np.ndarray], ScenarioConfig]:
+    """Full brake / full throttle alternating every decision, ideal actuator, no other vehicle."""
+    config: dict = {"vehicles": [], "randomization": [], "event_time_from": None, "ego": {"actuator": {"model": "ideal"}}}
+    if band_samples is not None:
+        config["reward"] = {"band_samples": band_samples}
+    env = gym.make(av_mpc_env.env_id("leader-braking"), config=config)
+    env.reset(seed=0)
+    terms = [env.step(np.array([1.0 if k % 2 else -1.0, 0.0], np.float32))[-1]["rewards"] for k in range(6)]
+    return terms, env.unwrapped.episode_trace(), env.unwrapped.cfg
+
+
+def test_reward_band_terms_read_the_last_sample_by_default_and_the_decision_mean_on_request() -> None:
+    """A command change makes its jerk in the decision's first simulation step: the default
+    (``last``, what the shipped models were trained on) does not see it with an ideal actuator,
+    ``decision_mean`` averages the band distance over the decision's steps."""
+    last, _, cfg = _bang_bang_reward_terms(None)
+    assert cfg.reward.band_samples == "last"
+    assert [t["jerk"] for t in last] == [0.0] * 6
+    terms, trace, cfg = _bang_bang_reward_terms("decision_mean")
+    f = cfg.frames_per_decision
+    m = cfg.metrics
+
+    def per_decision_mean(x: np.ndarray, band: tuple[float, float]) -> np.ndarray:
+        dist = np.maximum(band[0] - x, 0.0) + np.maximum(x - band[1], 0.0)
+        return dist[1:].reshape(-1, f).mean(axis=1)  # sample 0 is the reset state
+
+    np.testing.assert_allclose([t["jerk"] for t in terms], per_decision_mean(trace["jerk_mps3"], m.comfort_jerk_mps3))
+    np.testing.assert_allclose([t["comfort"] for t in terms], per_decision_mean(trace["accel_mps2"], m.comfort_accel_mps2))
+    assert min(t["jerk"] for t in terms[1:]) > 90.0  # a 10 m/s^2 jump in one 0.02 s step, over 5 steps
+    assert [t["speed"] for t in terms] == [t["speed"] for t in last]  # the other terms are unchanged

@@ -73,6 +73,7 @@ def test_ppo_train_save_load_and_full_episode(ppo_model: Path) -> None:
     assert meta["algo"] == "ppo" and meta["scenario"] == "cut-in" and meta["steps"] == 2048
     assert meta["seed"] == 3 and meta["observation_type"] == "kinematics"
     assert meta["reward_weights"]["collision"] > 0 and meta["hyperparameters"]["n_steps"] == 256
+    assert meta["reward_weights"]["band_samples"] == "last"  # which samples the comfort and jerk terms read
     assert meta["hyperparameters"]["total_timesteps"] == 2048 and meta["trained_timesteps"] >= 2048
     agent = make_agent(f"rl:{ppo_model}")
     assert isinstance(agent, rl.RLAgent) and agent.algo == "ppo" and agent.observation == "kinematics"

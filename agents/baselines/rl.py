@@ -36,14 +36,20 @@ Reward used for training
            - 0.05 * |lane - task.target_lane|       lane: away from the task's lane [lanes]
 
     ``dist(x, [lo, hi])`` is the distance of ``x`` to the band (0 inside), ``a`` and ``j`` the
-    realised acceleration and jerk at the last simulation step of the decision. Episodes end
+    realised acceleration and jerk at the last simulation step of the decision (the env's
+    ``reward.band_samples: last``, on which the shipped models were trained; ``decision_mean``,
+    the mean over the decision's steps, sees the jerk of a command change, which the last step
+    misses in velocity mode or with an ideal actuator: :func:`av_mpc_env.rewards.reward_terms`).
+    Episodes end
     on collision or off-road (terminated) or at ``duration_s`` (truncated, bootstrapped by
     SB3 via ``TimeLimit.truncated``).
 
 Files
     ``out_dir/<algo>-<scenario>-seed<seed>.zip`` (SB3's format) and a JSON sidecar with the
     same stem (algo, scenario, randomized, steps, seed, hyperparameters, env overrides,
-    reward weights, observation type and shape, action shape, av-mpc / SB3 / torch versions,
+    the resolved reward section as ``reward_weights`` (the weights and ``band_samples``; a
+    sidecar without ``band_samples`` predates the key and was trained with ``last``),
+    observation type and shape, action shape, av-mpc / SB3 / torch versions,
     wall time and steps/s of training, final episode-return statistics).
 
 Determinism
@@ -434,7 +440,7 @@ def _sidecar(
         "trained_timesteps": int(model.num_timesteps),  # whole rollouts: may exceed steps
         "env_overrides": cfg.env or {},
         "domain_randomization": [to_dict(r) for r in cfg.domain_randomization],
-        "reward_weights": to_dict(base.base_cfg.reward),
+        "reward_weights": to_dict(base.base_cfg.reward),  # with band_samples: what the band terms read
         "observation_type": OBSERVATION_TYPE,
         "observation_shape": list(vec_env.observation_space.shape),
         "action_shape": list(vec_env.action_space.shape),

@@ -126,6 +126,7 @@ reward:
   overrun: 1.0
   offroad: 5.0
   lane: 0.05
+  band_samples: last
 task:
   target_lane: 1
   return_lane: 0

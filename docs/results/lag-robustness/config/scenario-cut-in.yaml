@@ -110,6 +110,7 @@ reward:
   overrun: 1.0
   offroad: 5.0
   lane: 0.05
+  band_samples: last
 task:
   target_lane: null
   return_lane: null
