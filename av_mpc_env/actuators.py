@@ -16,6 +16,19 @@ Longitudinal actuators map ``(command, speed) -> realised acceleration [m/s^2]``
   (``tau_s``) with jerk saturation: a non-linear, time-dependent speed response.
 
 :class:`SteeringActuator` lags the steering angle (first order, ``tau_s``) with a rate limit.
+
+At standstill the actuator state keeps following the command although the car does not move
+(the vehicle stops the speed at zero, :func:`~av_mpc_env.vehicles.integrate_bicycle`): a brake
+command held while standing leaves ``accel_mps2`` at the brake value (``a_brake``, e.g. -6
+m/s^2) while the realised acceleration the vehicle reports (``ego.accel_mps2``, the
+observations) is 0. A positive command ``a_cmd`` then first has to lift the state through
+zero: with :class:`FirstOrderActuator` in acceleration mode the car starts to move
+``t = dead_time_s + tau_s ln((a_cmd - a_brake) / a_cmd)`` after the command (0.69 s for -6 ->
++2 m/s^2 at ``tau_s`` 0.5 s), like a brake that is released before the drive engages. The
+observations hold the realised acceleration and the command, not this state
+(``ego.actuator.accel_mps2``). There is no anti-windup: clamping the state at 0 while standing
+changes the published episodes that stop and move off (``stop-line``, and ``cut-in`` /
+``leader-braking`` at small lags; README "Actuators").
 """
 
 from __future__ import annotations

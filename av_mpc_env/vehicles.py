@@ -3,7 +3,8 @@
 * :class:`LaggedVehicle` - the ego (and any vehicle given an actuator): the acceleration or
   speed command goes through a :mod:`~av_mpc_env.actuators` model and the steering command
   through a steering lag before highway-env's kinematic bicycle integrates them. Braking never
-  reverses the car: the speed stops at zero. Optionally it keeps a lane itself
+  reverses the car: the speed stops at zero, while the actuator state keeps following the
+  command (a held brake delays the move-off, :mod:`~av_mpc_env.actuators`). Optionally it keeps a lane itself
   (``lane_keeping``), which the longitudinal-only action mode uses.
 * :class:`ScriptedVehicle` - follows an acceleration timeline and changes lane at scripted
   times. It has no MOBIL logic, so nothing can revoke its lane change.
@@ -108,6 +109,14 @@ class LaggedVehicle(Vehicle):
             self.steering_command = float(action.get("steering", self.steering_command))
 
     def step(self, dt: float) -> None:
+        """One simulation step of ``dt`` [s]: actuators, then the bicycle.
+
+        At standstill a negative realised acceleration is cut to 0 by the bicycle
+        (``self.accel_mps2``), not in the actuator: its state (``self.actuator.accel_mps2``)
+        keeps following a brake command, and a later positive command moves the car only once
+        that state is above 0 (the move-off delay in :mod:`~av_mpc_env.actuators`). Kept so:
+        an anti-windup changes published episodes.
+        """
         accel = self.actuator.step(self._longitudinal_command_now(), self.speed)
         steer_cmd = self._steering_command_now()
         if self.steering_actuator is not None:

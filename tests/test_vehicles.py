@@ -106,3 +106,27 @@ def test_background_traffic_is_lagged_idm_and_never_reverses() -> None:
         _obs, *_ , _info = env.step(hold)
         assert all(v.speed >= 0.0 for v in env.unwrapped.road.vehicles)
     assert any(abs(v.accel_mps2) > 0.0 for v in traffic)  # they are driving, not parked
+
+
+def test_a_brake_held_at_standstill_delays_the_move_off_by_the_lag() -> None:
+    """Pins the documented behaviour (no anti-windup, which would change published episodes):
+    standing still, the actuator state keeps the brake command while the realised
+    acceleration is 0, and +2 m/s^2 after -6 moves the car tau ln((2 + 6) / 2) later."""
+    env = _make(vehicles=[], randomization=[], event_time_from=None, duration_s=20.0)
+    env.reset(seed=0)
+    base, ego = env.unwrapped, env.unwrapped.vehicle
+    brake, go = base.action_scale.to_action(-6.0, 0.0), base.action_scale.to_action(2.0, 0.0)
+    while ego.speed > 0.0:
+        env.step(brake)
+    for _ in range(10):  # 1 s standing with the brake on
+        env.step(brake)
+    assert ego.speed == 0.0 and ego.accel_mps2 == 0.0
+    assert ego.actuator.accel_mps2 == pytest.approx(-6.0, abs=1e-3)  # the state kept the brake
+    t0 = base.time_s
+    while ego.speed == 0.0:
+        env.step(go)
+    trace = base.episode_trace()
+    first_move_s = trace["t_s"][np.argmax((trace["t_s"] > t0) & (trace["speed_mps"] > 0.0))] - t0
+    tau = ego.actuator.config.tau_s
+    expected = tau * math.log((2.0 + 6.0) / 2.0)  # 0.69 s at tau 0.5 s
+    assert expected - 1e-9 <= first_move_s < expected + 1.0 / base.cfg.simulation_frequency
