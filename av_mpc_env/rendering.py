@@ -1,6 +1,14 @@
-"""Rendering: highway-env's viewer plus the stop line and its traffic light."""
+"""Rendering: highway-env's viewer plus the stop line and its traffic light.
+
+Headless machines: ``render_mode="rgb_array"`` draws on an off-screen pygame surface, which
+needs no display, so frames are drawn whatever ``SDL_VIDEODRIVER`` says; highway-env's own
+viewer draws nothing under ``SDL_VIDEODRIVER=dummy`` (the usual headless setting), which gave
+all-black frames and videos.
+"""
 
 from __future__ import annotations
+
+from typing import Any
 
 import pygame
 from highway_env.envs.common.graphics import EnvViewer
@@ -16,6 +24,15 @@ class ScenarioViewer(EnvViewer):
     """Draws the road and vehicles (highway-env), then the stop line across every lane and a
     traffic light beside the road, red or green with the light state, all read from the env's
     :class:`~av_mpc_env.road.ScenarioRoad`."""
+
+    def __init__(self, env: Any, config: dict | None = None) -> None:
+        super().__init__(env, config)
+        # highway-env disables its viewer under SDL_VIDEODRIVER=dummy, so every rgb_array frame
+        # was black; those frames are drawn on a pygame Surface (and, with offscreen_rendering
+        # off, on the dummy driver's screen), which the dummy driver supports. A human-mode
+        # window stays disabled: the dummy driver shows nothing.
+        if env.render_mode == "rgb_array":
+            self.enabled = True
 
     def display(self) -> None:
         super().display()

@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import os
 import pickle
+import subprocess
+import sys
 import warnings
 from pathlib import Path
 
@@ -73,6 +76,23 @@ def test_seeded_spaces_survive_reset_and_a_changed_space_is_new() -> None:
     assert env.observation_space is space
     env.reset(seed=0, options={"config": {"observation": {"vehicles_count": 3}}})
     assert env.observation_space != space
+
+
+def test_rgb_frames_are_drawn_with_the_sdl_dummy_driver() -> None:
+    """``SDL_VIDEODRIVER=dummy`` (the usual headless setting) made highway-env's viewer draw
+    nothing: every rgb_array frame was black. In a fresh process: pygame picks its video driver
+    once per process."""
+    code = (
+        "import gymnasium as gym, numpy as np, av_mpc_env\n"
+        "env = gym.make('av_mpc_env/cut-in-v0', render_mode='rgb_array')\n"
+        "env.reset(seed=0)\n"
+        "frame = env.render()\n"
+        "print(round(float(frame.std()), 3), int(np.all(frame == (50, 200, 0), axis=-1).sum()))\n"
+    )
+    env = {**os.environ, "SDL_VIDEODRIVER": "dummy", "PYTHONPATH": os.pathsep.join(sys.path)}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120, check=True)
+    std, ego_pixels = out.stdout.split()
+    assert float(std) > 5.0 and int(ego_pixels) > 20, out.stdout  # a drawn frame with the green ego
 
 
 def test_env_pickles_after_render_and_continues_the_same_episode() -> None:
