@@ -8,6 +8,7 @@ import os
 import pickle
 import subprocess
 import sys
+import types
 import warnings
 from pathlib import Path
 
@@ -76,6 +77,22 @@ def test_seeded_spaces_survive_reset_and_a_changed_space_is_new() -> None:
     assert env.observation_space is space
     env.reset(seed=0, options={"config": {"observation": {"vehicles_count": 3}}})
     assert env.observation_space != space
+
+
+def test_render_fps_is_each_envs_policy_frequency() -> None:
+    """One frame per step plays in real time at ``policy_frequency`` (the rate of the runner's
+    videos, ``1 / info["dt_s"]``); highway-env wrote twice that into the class's dict, which
+    every env shared."""
+    a = gym.make(av_mpc_env.env_id("cut-in"), render_mode="rgb_array")
+    _, info = a.reset(seed=0)
+    assert a.unwrapped.metadata["render_fps"] == 10 == 1.0 / info["dt_s"]
+    b = gym.make(av_mpc_env.env_id("cut-in"), render_mode="rgb_array", config={"policy_frequency": 25})
+    b.reset(seed=0)
+    assert b.unwrapped.metadata["render_fps"] == 25
+    assert a.unwrapped.metadata["render_fps"] == 10 and type(a.unwrapped).metadata["render_fps"] == 10
+    recorder = types.SimpleNamespace()  # highway-env's hook: the recorder also takes the frames between decisions
+    a.unwrapped.set_record_video_wrapper(recorder)
+    assert a.unwrapped.metadata["render_fps"] == recorder.frames_per_sec == 50
 
 
 def test_rgb_frames_are_drawn_with_the_sdl_dummy_driver() -> None:

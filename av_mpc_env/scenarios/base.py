@@ -20,7 +20,9 @@ and the stop light in :class:`~av_mpc_env.road.ScenarioRoad`, observations in
   by a gymnasium ``TimeLimit`` wrapper, whose step info does not have them);
 * applies edits of ``env.unwrapped.config`` (highway-env's habit) at the next reset, validated
   like ``configure()``; a key this env does not use raises instead of being ignored;
-* terminates on a collision or when the ego leaves the road, truncates at ``duration_s``.
+* terminates on a collision or when the ego leaves the road, truncates at ``duration_s``;
+* has its own ``metadata`` dict with ``render_fps`` the rate at which its frames play in real
+  time (:meth:`ScenarioEnv.update_metadata`).
 """
 
 from __future__ import annotations
@@ -60,6 +62,7 @@ class ScenarioEnv(AbstractEnv):
     scenario_name: str = ""  # the class default; an instance may take scenario= instead
     viewer: ScenarioViewer | None  # None from AbstractEnv.__init__ until render()
     road: ScenarioRoad  # None from AbstractEnv.__init__ until the first reset builds it
+    # the class default; every env gets its own copy (see __init__)
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}  # noqa: RUF012 - gymnasium.Env declares it so
 
     def __init__(
@@ -90,6 +93,9 @@ class ScenarioEnv(AbstractEnv):
         self.recorder: MetricsRecorder | None = None
         self._episode_over = False
         self._last_rewards: dict[str, float] = {}
+        # highway-env's update_metadata writes render_fps into self.metadata, which would be the
+        # class's dict: one env's policy_frequency would set the frame rate of every env
+        self.metadata = copy.deepcopy(type(self).metadata)
         super().__init__(config=None, render_mode=render_mode)
 
     # ------------------------------------------------------------------ configuration
@@ -164,6 +170,16 @@ class ScenarioEnv(AbstractEnv):
         self._apply_config_edits()
         return super().reset(seed=seed, options=options)
 
+    def update_metadata(self, video_real_time_ratio: int = 1) -> None:
+        """``render_fps``: the frame rate at which this env's frames play in real time, times
+        ``video_real_time_ratio``. That is ``policy_frequency`` (one ``render()`` per step, as
+        ``av-mpc evaluate --video`` and gymnasium's ``RecordVideo`` take them), or
+        ``simulation_frequency`` once highway-env's ``set_record_video_wrapper`` captures the
+        frames between decisions too. highway-env's default ratio, 2, played videos at twice
+        real time."""
+        frames_hz = self.cfg.simulation_frequency if self._record_video_wrapper else self.cfg.policy_frequency
+        self.metadata["render_fps"] = video_real_time_ratio * frames_hz
+
     def episode_metrics(self) -> dict[str, float]:
         """The metrics of the episode so far (:data:`~av_mpc_env.METRIC_NAMES`): at its end the
         same dict as the last step's ``info["episode_metrics"]``, however the episode ended."""
@@ -203,6 +219,7 @@ class ScenarioEnv(AbstractEnv):
     # ------------------------------------------------------------------ episode set-up
     def _reset(self) -> None:
         self.cfg = self.base_cfg.drawn(self.np_random)
+        self.update_metadata()  # of the drawn config
         self.decision_steps = 0
         self._episode_over = False
         self.road = ScenarioRoad(self.cfg.road, self.cfg.stop_line, self.cfg.simulation_frequency, self.np_random)
