@@ -79,6 +79,19 @@ def test_seeded_spaces_survive_reset_and_a_changed_space_is_new() -> None:
     assert env.observation_space != space
 
 
+def test_reset_draws_nothing_from_a_seeded_action_space() -> None:
+    """highway-env's reset drew one ``action_space.sample()`` for its info: after
+    ``action_space.seed(123)`` the first sample was the seeded sequence's second."""
+    env = gym.make(av_mpc_env.env_id("cut-in"))
+    reference = gym.spaces.Box(-1.0, 1.0, env.action_space.shape, np.float32)
+    env.action_space.seed(123)
+    reference.seed(123)
+    env.reset(seed=0)
+    env.reset(seed=1)
+    for _ in range(2):
+        np.testing.assert_array_equal(env.action_space.sample(), reference.sample())
+
+
 def test_render_fps_is_each_envs_policy_frequency() -> None:
     """One frame per step plays in real time at ``policy_frequency`` (the rate of the runner's
     videos, ``1 / info["dt_s"]``); highway-env wrote twice that into the class's dict, which

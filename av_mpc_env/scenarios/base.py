@@ -21,8 +21,13 @@ and the stop light in :class:`~av_mpc_env.road.ScenarioRoad`, observations in
 * applies edits of ``env.unwrapped.config`` (highway-env's habit) at the next reset, validated
   like ``configure()``; a key this env does not use raises instead of being ignored;
 * terminates on a collision or when the ego leaves the road, truncates at ``duration_s``;
+* keeps highway-env's counters: ``steps`` (simulation steps since the reset, as highway-env's
+  own ``_simulate`` counts them despite its "actions performed" comment; :attr:`ScenarioEnv.
+  sim_steps` is the same clock, :attr:`ScenarioEnv.decision_steps` counts the actions) and
+  ``time`` (seconds, :attr:`ScenarioEnv.time_s`), both 0 at reset and set after every step;
 * has its own ``metadata`` dict with ``render_fps`` the rate at which its frames play in real
-  time (:meth:`ScenarioEnv.update_metadata`).
+  time (:meth:`ScenarioEnv.update_metadata`), and a ``reset()`` that draws nothing from
+  ``action_space`` (highway-env's samples an action for its reset info).
 """
 
 from __future__ import annotations
@@ -166,9 +171,27 @@ class ScenarioEnv(AbstractEnv):
             raise ConfigError(f"env.unwrapped.config: {exc} (the edit was undone)") from None
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
-        """highway-env's reset, after applying edits of ``env.unwrapped.config``."""
+        """highway-env's reset (``AbstractEnv.reset`` of highway-env 1.12, step for step), after
+        applying edits of ``env.unwrapped.config``, but without its ``action_space.sample()``
+        for the reset info: that draw advanced a user's seeded ``env.action_space.seed(123)``,
+        so the first sample after a reset was the seeded sequence's second (the reset info's
+        terms do not depend on an action)."""
         self._apply_config_edits()
-        return super().reset(seed=seed, options=options)
+        gym.Env.reset(self, seed=seed, options=options)  # seeds self.np_random
+        if options and "config" in options:
+            self.configure(options["config"])
+        self.update_metadata()
+        self.define_spaces()
+        self.time, self.steps = 0.0, 0  # highway-env's clock: seconds, simulation steps
+        self.done = False
+        self._reset()
+        self.road.neighbour_vehicles_connected_lanes = self.config["neighbour_vehicles_connected_lanes"]
+        self.define_spaces()  # again, to link the observation and action types to the new vehicles
+        obs = self.observation_type.observe()
+        info = self._info(obs)
+        if self.render_mode == "human":
+            self.render()
+        return obs, info
 
     def update_metadata(self, video_real_time_ratio: int = 1) -> None:
         """``render_fps``: the frame rate at which this env's frames play in real time, times
