@@ -18,7 +18,7 @@ agents:
   - {agent: am-mpc-no-actuator, label: am-mpc-no-actuator in lane,
      config: {task: {corridor: task_lanes}}, scenarios: [leader-braking, rear-approach]}
 episodes: 50
-seed: 0
+seed: 100
 env:
   action: {mode: velocity}
   ego: {actuator: {model: first_order, tau_s: 0.5}}
