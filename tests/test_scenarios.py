@@ -79,7 +79,7 @@ def test_seeded_spaces_survive_reset_and_a_changed_space_is_new() -> None:
     assert env.observation_space != space
 
 
-def test_reset_draws_nothing_from_a_seeded_action_space() -> None:
+def test_reset_leaves_a_seeded_action_space_as_it_was() -> None:
     """highway-env's reset drew one ``action_space.sample()`` for its info: after
     ``action_space.seed(123)`` the first sample was the seeded sequence's second."""
     env = gym.make(av_mpc_env.env_id("cut-in"))

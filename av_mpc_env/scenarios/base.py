@@ -26,8 +26,8 @@ and the stop light in :class:`~av_mpc_env.road.ScenarioRoad`, observations in
   sim_steps` is the same clock, :attr:`ScenarioEnv.decision_steps` counts the actions) and
   ``time`` (seconds, :attr:`ScenarioEnv.time_s`), both 0 at reset and set after every step;
 * has its own ``metadata`` dict with ``render_fps`` the rate at which its frames play in real
-  time (:meth:`ScenarioEnv.update_metadata`), and a ``reset()`` that draws nothing from
-  ``action_space`` (highway-env's samples an action for its reset info).
+  time (:meth:`ScenarioEnv.update_metadata`), and a ``reset()`` that leaves ``action_space``'s
+  random state as it was (highway-env's samples an action for its reset info).
 """
 
 from __future__ import annotations
@@ -171,26 +171,18 @@ class ScenarioEnv(AbstractEnv):
             raise ConfigError(f"env.unwrapped.config: {exc} (the edit was undone)") from None
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
-        """highway-env's reset (``AbstractEnv.reset`` of highway-env 1.12, step for step), after
-        applying edits of ``env.unwrapped.config``, but without its ``action_space.sample()``
-        for the reset info: that draw advanced a user's seeded ``env.action_space.seed(123)``,
-        so the first sample after a reset was the seeded sequence's second (the reset info's
-        terms do not depend on an action)."""
+        """highway-env's reset, after applying edits of ``env.unwrapped.config``, with the
+        action space's random state as it was: highway-env samples an action for its reset
+        info (the info's terms do not depend on it), which advanced a user's seeded
+        ``env.action_space.seed(123)``, so the first sample after a reset was the seeded
+        sequence's second (CartPole gives the first)."""
         self._apply_config_edits()
-        gym.Env.reset(self, seed=seed, options=options)  # seeds self.np_random
-        if options and "config" in options:
-            self.configure(options["config"])
-        self.update_metadata()
-        self.define_spaces()
-        self.time, self.steps = 0.0, 0  # highway-env's clock: seconds, simulation steps
-        self.done = False
-        self._reset()
-        self.road.neighbour_vehicles_connected_lanes = self.config["neighbour_vehicles_connected_lanes"]
-        self.define_spaces()  # again, to link the observation and action types to the new vehicles
-        obs = self.observation_type.observe()
-        info = self._info(obs)
-        if self.render_mode == "human":
-            self.render()
+        space = getattr(self, "action_space", None)
+        rng = getattr(space, "_np_random", None)  # None: never sampled or seeded, nothing to keep
+        state = None if rng is None else copy.deepcopy(rng.bit_generator.state)
+        obs, info = super().reset(seed=seed, options=options)
+        if state is not None and self.action_space is space and rng is not None:  # the same space kept
+            rng.bit_generator.state = state
         return obs, info
 
     def update_metadata(self, video_real_time_ratio: int = 1) -> None:
