@@ -113,14 +113,19 @@ class AgentEntry:
 
     factory: str  # "module:callable", imported lazily (cvxpy/torch load only when used)
     config_file: str | None  # file name under configs/agents/, or None
+    #: "module:Class" of the config dataclass the factory builds from the merged config alone,
+    #: so that its field defaults are what a key the config leaves out means (None: unknown, or
+    #: another file fills in under the config, e.g. ppo.yaml under ppo-dr.yaml)
+    config_class: str | None = None
 
 
 _REGISTRY: dict[str, AgentEntry] = {}
 
 
-def register_agent(name: str, factory: str, config_file: str | None = None) -> None:
-    """Register an agent under ``name``; ``factory`` is ``"module:callable"``."""
-    _REGISTRY[name] = AgentEntry(factory, config_file)
+def register_agent(name: str, factory: str, config_file: str | None = None, config_class: str | None = None) -> None:
+    """Register an agent under ``name``; ``factory`` (and ``config_class``, see
+    :class:`AgentEntry`) is ``"module:callable"``."""
+    _REGISTRY[name] = AgentEntry(factory, config_file, config_class)
 
 
 def available_agents() -> list[str]:
@@ -133,6 +138,17 @@ def load_agent_config(name: str) -> dict[str, Any]:
     if entry.config_file is None:
         return {}
     return load_yaml(config_path("agents", entry.config_file))
+
+
+def agent_config_class(name: str) -> type | None:
+    """The config dataclass of the registered agent ``name`` (:attr:`AgentEntry.config_class`);
+    None for ``rl:PATH``, an unknown agent or one registered without it."""
+    entry = _REGISTRY.get(name)
+    if entry is None or entry.config_class is None:
+        return None
+    module_name, attr = entry.config_class.split(":")
+    cls: type = getattr(importlib.import_module(module_name), attr)
+    return cls
 
 
 def make_agent(name: str, config: dict[str, Any] | None = None) -> Agent:

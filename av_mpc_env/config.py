@@ -166,9 +166,51 @@ def to_dict(obj: Any) -> Any:
     return obj
 
 
+def with_defaults(cls: type, data: Any) -> Any:
+    """``data``, the plain data of a ``cls`` config (e.g. a saved YAML file), with the default
+    of every field it leaves out, in its sections, lists of sections and mappings of sections
+    too: what :func:`from_dict` reads it as (a partial section filled in from the section's own
+    default, as there), without validating anything (a value of another shape stays as it is).
+
+    Two configs that differ only in keys one of them leaves at their default are equal after
+    it: a file written before a field was added (a results folder of an older version) and
+    the current config with that field at its default.
+    """
+    if not isinstance(data, dict):
+        return data
+    hints, fields = _schema(cls)
+    out = dict(data)
+    for name, f in fields.items():
+        if name in out:
+            out[name] = _value_with_defaults(hints[name], _over_section_default(f, out[name]))
+        elif f.default is not dataclasses.MISSING:
+            out[name] = to_dict(f.default)
+        elif f.default_factory is not dataclasses.MISSING:
+            out[name] = to_dict(f.default_factory())
+    return out
+
+
+def _value_with_defaults(tp: Any, value: Any) -> Any:
+    """One field's plain ``value`` with the defaults of the config sections in it (:func:`with_defaults`)."""
+    origin, args = typing.get_origin(tp), typing.get_args(tp)
+    if origin in (Union, types.UnionType):
+        inner = [a for a in args if a is not type(None)]
+        return value if value is None else _value_with_defaults(inner[0], value)
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
+        return with_defaults(tp, value)
+    if origin is dict and isinstance(value, dict):
+        return {k: _value_with_defaults(args[1], v) for k, v in value.items()}
+    if origin is tuple and isinstance(value, list):
+        if len(args) == 2 and args[1] is Ellipsis:
+            return [_value_with_defaults(args[0], v) for v in value]
+        if len(args) == len(value):
+            return [_value_with_defaults(a, v) for a, v in zip(args, value)]
+    return value
+
+
 def load_yaml(path: str | Path | Traversable) -> dict[str, Any]:
-    """Read a YAML mapping (a path or a package-data Traversable); a clear error if the file
-    is missing or not a mapping."""
+    """Read a YAML mapping (a path or a package-data Traversable); a ConfigError naming the
+    file if it is missing, not UTF-8 text, not YAML or not a mapping."""
     if isinstance(path, str):
         path = Path(path)
     if not path.is_file():
@@ -177,6 +219,8 @@ def load_yaml(path: str | Path | Traversable) -> dict[str, Any]:
         data = yaml.safe_load(path.read_text(encoding="utf-8"))
     except yaml.YAMLError as exc:
         raise ConfigError(f"{path}: invalid YAML: {_yaml_problem(exc)}") from exc
+    except UnicodeDecodeError as exc:  # the bare codec message names no file
+        raise ConfigError(f"{path}: not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at offset {exc.start})") from exc
     if data is None:
         return {}
     if not isinstance(data, dict):

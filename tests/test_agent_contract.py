@@ -9,8 +9,8 @@ from pathlib import Path
 import gymnasium as gym
 import pytest
 
-from agents import AgentStats, make_agent
-from agents.base import load_agent_config
+from agents import AgentStats, available_agents, make_agent
+from agents.base import agent_config_class, load_agent_config
 from agents.evaluation.runner import StepTimes
 from av_mpc_env.config import ConfigError
 
@@ -34,6 +34,22 @@ def test_unknown_agent_is_a_config_error() -> None:
         load_agent_config("nope")
     with pytest.raises(ConfigError, match="unknown agent 'nope'"):
         make_agent("nope")
+
+
+def test_a_registered_config_class_is_the_one_the_factory_builds() -> None:
+    """A resume fills the keys a saved agent config leaves out from this class's defaults (a
+    folder of an older version), so it must be the class the factory reads the merged config
+    into; ppo-dr and sac-sde have none (ppo.yaml / sac.yaml fill in under their YAML)."""
+    without = set()
+    for name in available_agents():
+        cls = agent_config_class(name)
+        if cls is None:
+            without.add(name)
+            continue
+        agent = make_agent(name)
+        assert type(getattr(agent, "config", None) or agent.cfg) is cls, name
+    assert without == {"ppo-dr", "sac-sde"}
+    assert agent_config_class("rl:models/x.zip") is None
 
 
 def test_rule_agent_reports_zero_counters_and_the_runner_times_act() -> None:

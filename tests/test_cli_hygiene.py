@@ -81,20 +81,34 @@ def test_replacements_are_named_by_their_flags(tmp_path, capsys, flags, message)
 
 
 def test_a_damaged_results_file_is_one_line_naming_it(tmp_path, capsys) -> None:
+    """Also bytes that are not UTF-8 (the codec's message named no file) and an empty
+    experiment.yaml (--resume called it "a different experiment", listing every key)."""
     out = tmp_path / "run"
     args = ["evaluate", "--scenario", "cut-in", "--agent", "idm", "--episodes", "1", "--quiet", "--no-figures", "--out", str(out)]
     assert main(args) == 0
     report, resume = ["report", str(out), "--no-figures"], [*args, "--resume"]
-    for name, text, uses in [("experiment.yaml", "{{{", (report, resume)), ("experiment.yaml", "- 1\n", (report, resume)),
-                             ("config/agent-idm.yaml", "{{", (resume,))]:  # a report does not read agent configs
-        original = (out / name).read_text(encoding="utf-8")
-        _write(out / name, text)
+    for name, text, uses in [("experiment.yaml", b"{{{", (report, resume)), ("experiment.yaml", b"- 1\n", (report, resume)),
+                             ("experiment.yaml", b"name: x\n\xff\xfe\n", (report, resume)),
+                             ("experiment.yaml", b"", (report, resume)),
+                             ("config/agent-idm.yaml", b"{{", (resume,)),  # a report does not read agent configs
+                             ("config/agent-idm.yaml", b"\xff", (resume,))]:
+        original = (out / name).read_bytes()
+        (out / name).write_bytes(text)
         for argv in uses:
             assert main(argv) == 2
             err = capsys.readouterr().err
-            assert f"{name}: " in err and "the file is damaged" in err and err.count("\n") == 1, err
-        _write(out / name, original)
+            assert f"{name}: " in err and "the file is damaged" in err and err.count("\n") == 1, (text, err)
+            assert "different experiment" not in err, err
+        (out / name).write_bytes(original)
     assert main(["report", str(out), "--no-figures"]) == 0
+
+
+def test_an_experiment_file_that_is_not_utf8_is_named(tmp_path, capsys) -> None:
+    exp = tmp_path / "latin1.yaml"
+    exp.write_bytes("name: caf\xe9\nscenarios: [cut-in]\nagents: [idm]\n".encode("latin-1"))
+    assert main(["evaluate", "--experiment", str(exp), "--quiet", "--out", str(tmp_path / "run")]) == 2
+    err = capsys.readouterr().err
+    assert err == f"av-mpc evaluate: error: {exp}: not UTF-8 text (byte 0xe9 at offset 9)\n", err
 
 
 def test_train_refuses_a_config_of_another_algorithm_before_training(tmp_path) -> None:

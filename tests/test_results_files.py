@@ -1,5 +1,6 @@
 """Results files survive damage: torn rows, empty files, bad headers, changed configs, killed
-workers, damaged traces, a non-writable --out (issue 11, cases 4-7 and 13)."""
+workers, damaged traces, a non-writable --out (issue 11, cases 4-7 and 13); a lost
+experiment.yaml, and folders of an older version."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ import time
 from pathlib import Path
 
 import pytest
+import yaml
 
 from agents.evaluation.cli import main
 from agents.evaluation.results import ResultsDir, write_atomic
@@ -299,3 +301,78 @@ def test_non_writable_out_is_a_one_line_error(tmp_path: Path, capsys) -> None:
     assert main(["evaluate", *RUN, "--episodes", "1", "--no-figures", "--out", str(target)]) == 2
     err = capsys.readouterr().err.strip()
     assert (len(err.splitlines()) == 1 and err.startswith("av-mpc evaluate: error: cannot write") and "/proc" in err) or "locked" in err
+
+
+def _files(out: Path) -> dict[str, bytes]:
+    """Every file under ``out`` by its relative path, with its bytes."""
+    return {str(p.relative_to(out)): p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()}
+
+
+@pytest.mark.parametrize("resume", [True, False], ids=["--resume", "a new run"])
+def test_a_folder_whose_experiment_yaml_is_lost_is_refused_and_left_alone(complete: Path, tmp_path: Path, capsys,
+                                                                          resume: bool) -> None:
+    """Rows and config/ without experiment.yaml: a run with other arguments (the default variant)
+    dropped three of the four rows, kept one randomized row under the default variant and
+    rewrote config/. Now one line says what is missing and what to do; nothing changes."""
+    out = _damaged_copy(complete, tmp_path, 4, lambda t: t)
+    (out / "experiment.yaml").unlink()
+    before = _files(out)
+    default_variant = [a for a in _args(out) if a != "--randomized"]
+    capsys.readouterr()
+    assert main([*default_variant, *(["--resume"] if resume else [])]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "but no experiment.yaml" in err, err
+    assert f"restore {out / 'experiment.yaml'}" in err and "choose another --out" in err, err
+    assert _files(out) == before
+
+
+def _edit_yaml(path: Path, edit) -> None:
+    data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    edit(data)
+    path.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+
+
+def _as_an_older_version_wrote_it(out: Path) -> None:
+    """Drop from the saved files the keys added after a run was made, each at its default."""
+    def experiment(data: dict) -> None:
+        del data["reference"]
+        for entry in data["agents"]:
+            for key in ("cells", "training_seeds", "group"):
+                del entry[key]
+
+    def scenario(data: dict) -> None:
+        del data["render"]  # a whole section
+        del data["vehicles"][0]["lane_changes"]  # in an item of a list of sections
+        del data["vehicles"][0]["actuator"]["model"]  # 'ideal': the section's own default, not ActuatorConfig's
+
+    _edit_yaml(out / "experiment.yaml", experiment)
+    _edit_yaml(out / "config" / "scenario-leader-braking.yaml", scenario)
+    _edit_yaml(out / "config" / "agent-idm.yaml", lambda d: d.pop("delta"))  # 4.0, FollowerConfig's default
+
+
+def test_a_folder_of_an_older_version_resumes(complete: Path, tmp_path: Path) -> None:
+    """experiment.yaml and configs without the fields added since: a missing key counted as a
+    difference ("agents.0.cells: saved '<missing>', now {}"), so no older folder could be resumed.
+    Now a key missing at its default is the same config; the resume completes the run."""
+    out = _damaged_copy(complete, tmp_path, 2, lambda t: t)
+    _as_an_older_version_wrote_it(out)
+    assert main(_args(out, "--resume")) == 0
+    assert _rows(out) == _rows(complete)
+
+
+@pytest.mark.parametrize(("name", "edit", "differs"), [
+    ("experiment.yaml", lambda d: d["agents"][0].update(group="g"), "agents.0.group: saved 'g', now None"),
+    ("config/scenario-leader-braking.yaml", lambda d: d.pop("event_time_from"),
+     "event_time_from: saved nothing (default None), now 'vehicles.0.timeline.0.t_s'"),
+    ("config/agent-idm.yaml", lambda d: d.pop("accel_max_mps2"), "accel_max_mps2: saved nothing (default 2.0), now 3.0"),
+])
+def test_an_older_folder_that_differs_is_still_refused_naming_the_key(complete: Path, tmp_path: Path, capsys,
+                                                                      name: str, edit, differs: str) -> None:
+    """A key missing from the saved file whose current value is not its default is a real
+    difference: the older run's episodes were not made with it."""
+    out = _damaged_copy(complete, tmp_path, 2, lambda t: t)
+    _as_an_older_version_wrote_it(out)
+    _edit_yaml(out / name, edit)
+    capsys.readouterr()
+    assert main(_args(out, "--resume")) == 2
+    assert differs in capsys.readouterr().err

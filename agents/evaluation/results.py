@@ -21,7 +21,9 @@ drops a torn last row, a bad or partial header and malformed rows, keeps every c
 and says what it dropped. Resuming checks the saved experiment *and* every saved scenario and
 agent config against the current ones, so a changed YAML cannot mix two configs in one file
 (an agent without any row yet, e.g. one left for a later part of a run in parts
-``--only-agent``, takes its current config).
+``--only-agent``, takes its current config); a key a saved file does not have counts as its
+default (a folder of an older version). A folder with results but no experiment.yaml is
+refused: whose they are is unknown.
 
 An ``episodes.csv`` of an older version, without some of the counters added since
 (:data:`ADDED_COLUMNS`), is read and extended with its own columns: its report is rebuilt
@@ -47,10 +49,12 @@ from typing import Any
 import numpy as np
 import yaml
 
+from agents.base import agent_config_class
 from agents.evaluation import sweep
-from agents.evaluation.experiment import safe_name
+from agents.evaluation.experiment import Experiment, safe_name
 from agents.evaluation.runner import COLUMNS, KEY_COLUMNS, EpisodeResult, EpisodeTask
-from av_mpc_env.config import ConfigError, load_yaml
+from av_mpc_env.config import ConfigError, load_yaml, with_defaults
+from av_mpc_env.env_config import ScenarioConfig
 from av_mpc_env.metrics import TRACE_FIELDS
 
 _INT_COLUMNS = {"seed", "randomized", "decision_steps"}
@@ -87,18 +91,20 @@ class ResultsDir:
     # ------------------------------------------------------------------ set-up
     def start(self, experiment: dict[str, Any], configs: dict[str, dict[str, Any]], resume: bool) -> list[str]:
         """Create the directory, or check that a resumed run is the same experiment with the
-        same resolved configs; then :meth:`repair` episodes.csv. Returns the repair notes."""
+        same resolved configs; then :meth:`repair` episodes.csv. Returns the repair notes.
+        A folder with results but no experiment.yaml is refused (:meth:`_unknown_run`)."""
         exp_file = self.path / "experiment.yaml"
         if exp_file.exists():
             if not resume:
                 raise FileExistsError(
                     f"{self.path} already holds a run; pass --resume to complete it, or choose another --out"
                 )
-            previous = _read_mapping(exp_file)
-            if previous != _plain(experiment):
+            previous = self.experiment()  # a damaged file is called damaged, not "a different experiment"
+            differences = _differences(Experiment, previous, _plain(experiment))
+            if differences:
                 raise ValueError(
                     f"{self.path} holds a different experiment; cannot --resume it with these arguments "
-                    f"({_first_differences(previous, _plain(experiment))}; compare {exp_file} with the command line)"
+                    f"({differences}; compare {exp_file} with the command line)"
                 )
             ran = {r["agent"] for r in self._read_raw()}
             for name, cfg in configs.items():
@@ -109,6 +115,8 @@ class ResultsDir:
                 print(f"{self.episodes_csv}: written by an older version without the columns "
                       f"{', '.join(self.missing_columns)}; the resumed episodes do not record them either",
                       file=sys.stderr)
+        else:
+            self._unknown_run()
         self.path.mkdir(parents=True, exist_ok=True)
         write_atomic(exp_file, yaml.safe_dump(experiment, sort_keys=False))
         for name, cfg in configs.items():
@@ -116,6 +124,18 @@ class ResultsDir:
             target.parent.mkdir(parents=True, exist_ok=True)
             write_atomic(target, yaml.safe_dump(cfg, sort_keys=False))
         return self.repair()
+
+    def _unknown_run(self) -> None:
+        """Refuse a folder without experiment.yaml that holds results (it was deleted or lost):
+        whose experiment they are is unknown, so a run there would rewrite their configs and drop
+        or mislabel their rows."""
+        found = [name for name in _RUN_FILES if (self.path / name).exists()]
+        if found:
+            raise ValueError(
+                f"{self.path} has {', '.join(found)} but no experiment.yaml, so the experiment of those results "
+                f"is unknown and they can be neither resumed nor replaced; restore {self.path / 'experiment.yaml'} "
+                "(e.g. from a copy) and resume, or choose another --out"
+            )
 
     def config_path(self, name: str) -> Path:
         return self.path / "config" / f"{safe_name(name)}.yaml"
@@ -127,19 +147,31 @@ class ResultsDir:
         return _read_mapping(path) if path.exists() else {}
 
     def _check_saved_config(self, name: str, cfg: dict[str, Any]) -> None:
-        """Refuse a resume whose resolved scenario or agent config differs from the saved one."""
+        """Refuse a resume whose resolved scenario or agent config differs from the saved one
+        (a key one of them leaves out counts as its default: :func:`_differences`)."""
         target = self.config_path(name)
         fix = "restore the configs of that run, or start a new run with another --out"
         if not target.exists():
             raise ValueError(f"cannot --resume {self.path}: it has no saved {target.relative_to(self.path)}; {fix}")
-        saved = _read_mapping(target)
-        now = _plain(cfg)
-        if saved != now:
+        differences = _differences(self._config_class(name), _read_mapping(target), _plain(cfg))
+        if differences:
             raise ValueError(
                 f"cannot --resume {self.path}: the resolved config {name} differs from the saved "
-                f"{target.relative_to(self.path)} ({_first_differences(saved, now)}); resuming would mix two "
+                f"{target.relative_to(self.path)} ({differences}); resuming would mix two "
                 f"configs in one episodes.csv; {fix}"
             )
+
+    def _config_class(self, name: str) -> type | None:
+        """The config dataclass of the saved config ``name``: ScenarioConfig for
+        ``scenario-<s>``; for ``agent-<label>`` the registered agent's (by the saved experiment's
+        entry of that label), None if it has none."""
+        if name.startswith("scenario-"):
+            return ScenarioConfig
+        label = name[len("agent-"):]
+        for entry in self.experiment().get("agents") or ():
+            if isinstance(entry, dict) and (entry.get("label") or entry.get("agent")) == label:
+                return agent_config_class(str(entry.get("agent")))
+        return None
 
     def done_keys(self) -> set[tuple[str, str, int, str]]:
         return {_row_key(r) for r in self._read_raw()}
@@ -350,6 +382,8 @@ class ResultsDir:
         if not path.exists():
             raise FileNotFoundError(f"{self.path} is not a results directory (no experiment.yaml)")
         data = _read_mapping(path)
+        if not data:
+            raise ConfigError(f"{path}: empty (no experiment); {_DAMAGED}")
         for key in ("seed", "episodes"):
             if isinstance(data.get(key), bool) or not isinstance(data.get(key), int):
                 raise ConfigError(f"{path}: {key!r} must be an integer, got {data.get(key)!r}; {_DAMAGED}")
@@ -358,6 +392,8 @@ class ResultsDir:
 
 #: What to do about a damaged file of a results directory (the run wrote it; nothing rebuilds it).
 _DAMAGED = "the file is damaged: restore it from a copy, or run the experiment again into another --out"
+#: The files of a run besides experiment.yaml: a folder with any of them holds results.
+_RUN_FILES = ("episodes.csv", "config", "traces", "errors.jsonl")
 
 
 def _read_mapping(path: Path) -> dict[str, Any]:
@@ -403,23 +439,48 @@ def _plain(data: Any) -> Any:
     return yaml.safe_load(yaml.safe_dump(data, sort_keys=False))
 
 
-def _first_differences(old: Any, new: Any, limit: int = 3) -> str:
-    """The first ``limit`` key paths where ``old`` and ``new`` differ, as 'path: old -> new'."""
+def _differences(cls: type | None, saved: Any, now: Any) -> str:
+    """'' if the saved config (a file of the folder) and the current one are the same, else
+    their first differing keys (:func:`_first_differences`).
+
+    With the config's dataclass ``cls``, a key that one of them leaves out counts as that
+    key's default (:func:`~av_mpc_env.config.with_defaults`): a folder written before a field
+    was added has no such key, and the field at its default is the same config; a key at
+    another value is a difference.
+    """
+    if cls is not None:
+        filled_saved, filled_now = with_defaults(cls, saved), with_defaults(cls, now)
+    else:
+        filled_saved, filled_now = saved, now
+    return "" if filled_saved == filled_now else _first_differences(filled_saved, filled_now, raw_old=saved)
+
+
+_ABSENT = object()  # a key the saved file does not have
+
+
+def _first_differences(old: Any, new: Any, limit: int = 3, raw_old: Any = None) -> str:
+    """The first ``limit`` key paths where ``old`` and ``new`` differ, as 'path: old -> new'.
+
+    :param raw_old: ``old`` as the file has it, when ``old`` has defaults filled in: a value
+        the file does not have is shown as its default, "saved nothing (default ...)".
+    """
     out: list[str] = []
 
-    def walk(a: Any, b: Any, path: str) -> None:
+    def walk(a: Any, b: Any, path: str, raw: Any) -> None:
         if len(out) >= limit or a == b:
             return
         if isinstance(a, dict) and isinstance(b, dict):
             for k in list(a) + [k for k in b if k not in a]:
-                walk(a.get(k, "<missing>"), b.get(k, "<missing>"), f"{path}.{k}" if path else str(k))
+                walk(a.get(k, "<missing>"), b.get(k, "<missing>"), f"{path}.{k}" if path else str(k),
+                     raw.get(k, _ABSENT) if isinstance(raw, dict) else _ABSENT)
         elif isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
             for i, (x, y) in enumerate(zip(a, b)):
-                walk(x, y, f"{path}.{i}")
+                walk(x, y, f"{path}.{i}", raw[i] if isinstance(raw, list) and i < len(raw) else _ABSENT)
         else:
-            out.append(f"{path or '(top)'}: saved {_clip(repr(a), 60)}, now {_clip(repr(b), 60)}")
+            was = f"nothing (default {_clip(repr(a), 60)})" if raw is _ABSENT and a != "<missing>" else _clip(repr(a), 60)
+            out.append(f"{path or '(top)'}: saved {was}, now {_clip(repr(b), 60)}")
 
-    walk(old, new, "")
+    walk(old, new, "", old if raw_old is None else raw_old)
     return "; ".join(out)
 
 
