@@ -3,7 +3,9 @@
 Issue 11, cases 1-3. Each test starts ``av-mpc evaluate`` in its own session (process group),
 signals the whole group as a terminal's Ctrl-C would, and checks the exit time, the rows kept
 and that no process of the group survives. Timeouts are generous for a loaded machine; the
-asserted exit time after the signal is the acceptance criterion (5 s).
+asserted exit time after the signal is the acceptance criterion (5 s). A stop while the results
+folder is set up or the report is written (in-process, the stop raised where it lands) says
+what is saved and which command finishes the run.
 """
 
 from __future__ import annotations
@@ -19,6 +21,8 @@ from pathlib import Path
 
 import pytest
 
+import agents.evaluation.report
+import agents.evaluation.results
 from agents.evaluation.cli import main
 from agents.evaluation.experiment import AgentSpec
 from agents.evaluation.interrupts import Interrupted, interrupted_by
@@ -120,6 +124,72 @@ def test_resume_after_sigint_gives_the_uninterrupted_rows(tmp_path: Path) -> Non
     assert len(full) == 40
     deterministic = [c for c in COLUMNS if c not in TIMING_COLUMNS]
     assert [[r[c] for c in deterministic] for r in resumed] == [[r[c] for c in deterministic] for r in full]
+
+
+def test_a_stop_while_the_folder_is_set_up_can_be_resumed(tmp_path: Path, monkeypatch, capsys) -> None:
+    """A Ctrl-C after experiment.yaml was written, before config/: it printed only "interrupted",
+    and the folder could be neither resumed ("it has no saved config/scenario-...") nor run
+    again ("already holds a run"). Now the message gives the resume command, which writes the
+    configs no row uses yet and completes the run as an uninterrupted one."""
+    out = tmp_path / "run"
+    write_atomic = agents.evaluation.results.write_atomic
+
+    def stopped_at_the_configs(path: Path, text: str) -> None:
+        if path.parent.name == "config":
+            raise Interrupted("SIGINT")
+        write_atomic(path, text)
+
+    monkeypatch.setattr(agents.evaluation.results, "write_atomic", stopped_at_the_configs)
+    capsys.readouterr()
+    assert main(_args(tmp_path, out, "--episodes", "3")) == 130
+    err = capsys.readouterr().err
+    assert f"SIGINT: stopped while setting up {out}; no episode of 3 had finished" in err, err
+    assert f"--out {out} --resume" in err, err
+    assert (out / "experiment.yaml").exists() and not any((out / "config").iterdir())
+    monkeypatch.undo()
+    assert main(_args(tmp_path, out, "--episodes", "3", "--resume")) == 0
+    assert main(_args(tmp_path, tmp_path / "full", "--episodes", "3")) == 0
+    deterministic = [c for c in COLUMNS if c not in TIMING_COLUMNS]
+    assert [[r[c] for c in deterministic] for r in _rows(out)] == [[r[c] for c in deterministic]
+                                                                   for r in _rows(tmp_path / "full")]
+    assert sorted(p.name for p in (out / "config").iterdir()) == ["agent-idm.yaml", "scenario-leader-braking.yaml"]
+
+
+@pytest.mark.parametrize(("stage", "sig"), [("finalize", "SIGINT"), ("report", "SIGINT"), ("report", "SIGTERM")])
+def test_a_stop_while_the_report_is_written_says_that_every_episode_is_saved(tmp_path: Path, monkeypatch, capsys,
+                                                                              stage: str, sig: str) -> None:
+    """After the last episode (episodes.csv put in task order, then summary, report, figures):
+    a SIGTERM there ended the run silently (exit 143, no report), a Ctrl-C printed only
+    "interrupted". Now: every episode is saved, and the command that finishes the run (the
+    resume before episodes.csv is final, the report after); exit 130 as for any stop."""
+    out = tmp_path / "run"
+    if stage == "finalize":
+        target, name = agents.evaluation.results.ResultsDir, "finalize"
+    else:
+        target, name = agents.evaluation.report, "write_report"
+
+    def stopped(*args, **kwargs) -> None:
+        if sig == "SIGINT":  # a real Ctrl-C of this process (SIGTERM outside the handler would end pytest)
+            signal.raise_signal(signal.SIGINT)
+            time.sleep(5)  # the handler raises here
+        raise Interrupted(sig)
+
+    handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    monkeypatch.setattr(target, name, stopped)
+    capsys.readouterr()
+    try:
+        assert main(_args(tmp_path, out, "--episodes", "3")) == 130
+    finally:
+        for s, handler in handlers.items():  # a stop leaves the handler that exits at once
+            signal.signal(s, handler)
+    err = capsys.readouterr().err
+    assert f"{sig}: stopped while writing the report; all 3 episodes are saved in {out / 'episodes.csv'}" in err, err
+    finish = f"av-mpc report {out}" if stage == "report" else f"--out {out} --resume"
+    assert finish in err, err
+    monkeypatch.undo()
+    assert main(["report", str(out), "--no-figures"] if stage == "report" else
+                _args(tmp_path, out, "--episodes", "3", "--resume")) == 0
+    assert (out / "report.md").exists() and len(_rows(out)) == 3
 
 
 def test_kill_9_of_the_main_process_leaves_no_worker(tmp_path: Path) -> None:

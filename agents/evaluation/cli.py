@@ -15,7 +15,7 @@ import shlex
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from agents.base import available_agents, load_agent_config, make_agent
 from agents.evaluation import sweep
@@ -33,6 +33,10 @@ from agents.evaluation.interrupts import EXIT_INTERRUPTED, interrupt_name, stop_
 from av_mpc_env import SCENARIO_NAMES
 from av_mpc_env.config import ConfigError, deep_merge, to_dict
 from av_mpc_env.resources import yaml_stems
+
+if TYPE_CHECKING:  # imported when a command runs (the CLI starts without numpy and the runner)
+    from agents.evaluation.results import ResultsDir
+    from agents.evaluation.runner import EpisodeTask
 
 EPILOG_EVALUATE = f"""
 experiments: {', '.join(known_experiments())} (in configs/experiments/)
@@ -338,25 +342,10 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if args.video:
         tasks = with_videos(tasks, exp, out)
     sweep.validate_tasks(tasks)  # every sweep cell's config, before any file or episode
-    if args.resume and not (Path(out) / "experiment.yaml").exists() and not args.quiet:
-        print(f"note: {out} holds no run yet; --resume starts a new one there", file=sys.stderr)
     configs = resolved_configs(exp, run, run_scenarios)  # missing RL models: all their train commands
     check_agents(tasks)  # the RL models load and fit their envs
     res = ResultsDir(out, sweep.columns(exp))
-    res.start(to_dict(exp), configs, resume=args.resume)
-    if exp.episodes > 1 and not args.quiet:
-        for s in exp.scenarios:
-            if len(exp.seeds_for(s)) == 1:
-                print(f"note: {s} does not depend on the seed (default variant, no background traffic): "
-                      f"it runs once (n = 1), not {exp.episodes} times; --randomized draws a new episode per seed",
-                      file=sys.stderr)
-    done = res.done_keys()
-    todo = [t for t in tasks if t.key not in done]
-    if not args.quiet:
-        print(sweep.episode_count(exp, tasks, len(tasks) - len(todo)))
-        if len(tasks) < len(all_tasks):
-            print(f"only {', '.join(run)} on {', '.join(run_scenarios)}: {len(tasks)} of the experiment's "
-                  f"{len(all_tasks)} episodes")
+    new_run = not (res.path / "experiment.yaml").exists()
     errors = 0
 
     def on_error(task, exc) -> None:
@@ -365,29 +354,76 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         res.record_error(task, exc)
         tqdm.write(f"episode {task.key} failed: {type(exc).__name__}: {exc} (see {res.path / 'errors.jsonl'})")
 
+    # Set-up, episodes and report under one signal handler: a stop in any of them says what is
+    # saved and which command finishes the run (a stop in the report is no lost episode).
+    stage = "set-up"
     try:
-        with stop_on_signals(), progress_bar(total=len(tasks), initial=len(tasks) - len(todo), unit="ep", disable=args.quiet,
-                                             desc=f"{exp.name} [{executor} x{workers or 'cluster'}]") as bar:
-            for result in run_tasks(todo, executor, workers, on_error, ray_options):
-                res.append(result)
-                bar.set_postfix_str(f"{result.task.scenario}/{result.task.agent.name}/seed{result.task.seed}", refresh=False)
-                bar.update()
+        with stop_on_signals():
+            res.start(to_dict(exp), configs, resume=args.resume)
+            if args.resume and new_run and not args.quiet:
+                print(f"note: {out} holds no run yet; --resume starts a new one there", file=sys.stderr)
+            if exp.episodes > 1 and not args.quiet:
+                for s in exp.scenarios:
+                    if len(exp.seeds_for(s)) == 1:
+                        print(f"note: {s} does not depend on the seed (default variant, no background traffic): "
+                              f"it runs once (n = 1), not {exp.episodes} times; --randomized draws a new episode per seed",
+                              file=sys.stderr)
+            done = res.done_keys()
+            todo = [t for t in tasks if t.key not in done]
+            if not args.quiet:
+                print(sweep.episode_count(exp, tasks, len(tasks) - len(todo)))
+                if len(tasks) < len(all_tasks):
+                    print(f"only {', '.join(run)} on {', '.join(run_scenarios)}: {len(tasks)} of the experiment's "
+                          f"{len(all_tasks)} episodes")
+            stage = "episodes"
+            with progress_bar(total=len(tasks), initial=len(tasks) - len(todo), unit="ep", disable=args.quiet,
+                              desc=f"{exp.name} [{executor} x{workers or 'cluster'}]") as bar:
+                for result in run_tasks(todo, executor, workers, on_error, ray_options):
+                    res.append(result)
+                    bar.set_postfix_str(f"{result.task.scenario}/{result.task.agent.name}/seed{result.task.seed}",
+                                        refresh=False)
+                    bar.update()
+            stage = "finalize"
+            res.finalize([t.key for t in all_tasks])  # keeps the rows of agents run in other parts
+            stage = "report"  # episodes.csv is final: `av-mpc report DIR` alone finishes the run
+            summary = write_report(res.path, figures=not args.no_figures)
     except KeyboardInterrupt as exc:
-        what = interrupt_name(exc)
-        kept = len(res.done_keys() & {t.key for t in tasks})  # from the file: a row may be in before the count
-        saved = (f"{kept} of {len(tasks)} episodes are saved in {res.episodes_csv}" if kept else
-                 f"no episode of {len(tasks)} had finished")
-        print(f"\n{what}: stopped; {saved}, the rest were cancelled.\n"
-              f"complete the run with: {resume_command(args.argv, res.path)}", file=sys.stderr)
+        print(f"\n{interrupt_name(exc)}: stopped{_stopped_in(stage, res.path)}; {_saved(res, tasks)}"
+              f"{', the rest were cancelled' if stage == 'episodes' else ''}.\n"
+              f"{_to_finish(stage, args.argv, res.path)}", file=sys.stderr)
         return EXIT_INTERRUPTED
-    res.finalize([t.key for t in all_tasks])  # keeps the rows of agents run in other parts
-    summary = write_report(res.path, figures=not args.no_figures)
     if not args.quiet:
         print(comparison_table(summary))
         files = ["episodes.csv", "summary.json", "report.md", *([] if args.no_figures else ["figures/"]),
                  *(["videos/"] if args.video else [])]
         print(f"\nresults in {res.path}/ ({', '.join(files)})")
     return 1 if errors else 0
+
+
+def _stopped_in(stage: str, out: Path) -> str:
+    """Where a stopped ``av-mpc evaluate`` was, for its message ('' among the episodes)."""
+    if stage == "set-up":
+        return f" while setting up {out}"
+    return " while writing the report" if stage in ("finalize", "report") else ""
+
+
+def _saved(res: ResultsDir, tasks: list[EpisodeTask]) -> str:
+    """How many of the run's episodes are saved, from the file (a row may be in before its count)."""
+    try:
+        kept = len(res.done_keys() & {t.key for t in tasks})
+    except (ValueError, OSError):  # a file start() would have refused: the message is about the stop
+        return f"the saved episodes are in {res.episodes_csv}"
+    if not kept:
+        return f"no episode of {len(tasks)} had finished"
+    return f"{'all' if kept == len(tasks) else f'{kept} of'} {len(tasks)} episodes are saved in {res.episodes_csv}"
+
+
+def _to_finish(stage: str, argv: list[str], out: Path) -> str:
+    """The command that finishes a run stopped in ``stage``: the resume (which runs what is left,
+    then puts episodes.csv in task order and reports), or once that is done the report alone."""
+    if stage == "report":
+        return f"write summary.json, report.md and figures/ with: av-mpc report {shlex.quote(str(out))}"
+    return f"complete the run with: {resume_command(argv, out)}"
 
 
 def _executor_of(args: argparse.Namespace):

@@ -1,10 +1,11 @@
 """Clean stops: Ctrl-C / SIGTERM handling of a run and workers that die with their parent.
 
-* :func:`stop_on_signals` (used by ``av-mpc evaluate`` around the episode loop): the first
-  SIGINT or SIGTERM raises :class:`Interrupted` (a ``KeyboardInterrupt``) in the main thread,
-  so the executor cancels queued episodes, stops its workers and the CLI keeps every finished
-  row; a second signal while that happens ends the process at once (``os._exit(130)``) after
-  killing the worker processes it knows of.
+* :func:`stop_on_signals` (used by ``av-mpc evaluate`` around the set-up of the results
+  folder, the episode loop and the report): the first SIGINT or SIGTERM raises
+  :class:`Interrupted` (a ``KeyboardInterrupt``) in the main thread, so the executor cancels
+  queued episodes, stops its workers and the CLI keeps every finished row and says which
+  command finishes the run; a second signal while that happens ends the process at once
+  (``os._exit(130)``) after killing the worker processes it knows of.
 * :func:`interrupted_by`: whether a failed episode failed *because* it was interrupted (a
   ``KeyboardInterrupt`` in a worker, reported back wrapped, or caught and re-raised as another
   exception by library code). The executors treat such a failure as an interrupt of the run,

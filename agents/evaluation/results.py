@@ -20,10 +20,10 @@ header into an empty file, and :meth:`ResultsDir.repair` (run before every run o
 drops a torn last row, a bad or partial header and malformed rows, keeps every complete row
 and says what it dropped. Resuming checks the saved experiment *and* every saved scenario and
 agent config against the current ones, so a changed YAML cannot mix two configs in one file
-(an agent without any row yet, e.g. one left for a later part of a run in parts
-``--only-agent``, takes its current config); a key a saved file does not have counts as its
-default (a folder of an older version). A folder with results but no experiment.yaml is
-refused: whose they are is unknown.
+(a config no row uses yet, e.g. of an agent left for a later part of a run in parts
+``--only-agent``, or one a stopped set-up did not write, takes its current value); a key a
+saved file does not have counts as its default (a folder of an older version). A folder with
+results but no experiment.yaml is refused: whose they are is unknown.
 
 An ``episodes.csv`` of an older version, without some of the counters added since
 (:data:`ADDED_COLUMNS`), is read and extended with its own columns: its report is rebuilt
@@ -92,7 +92,11 @@ class ResultsDir:
     def start(self, experiment: dict[str, Any], configs: dict[str, dict[str, Any]], resume: bool) -> list[str]:
         """Create the directory, or check that a resumed run is the same experiment with the
         same resolved configs; then :meth:`repair` episodes.csv. Returns the repair notes.
-        A folder with results but no experiment.yaml is refused (:meth:`_unknown_run`)."""
+
+        experiment.yaml is written first: it is what makes the folder a run. A set-up stopped
+        after it (a Ctrl-C, a full disk) leaves configs missing that no row uses yet; a resume
+        writes them. A folder with results but no experiment.yaml is refused (:meth:`_unknown_run`).
+        """
         exp_file = self.path / "experiment.yaml"
         if exp_file.exists():
             if not resume:
@@ -106,11 +110,11 @@ class ResultsDir:
                     f"{self.path} holds a different experiment; cannot --resume it with these arguments "
                     f"({differences}; compare {exp_file} with the command line)"
                 )
-            ran = {r["agent"] for r in self._read_raw()}
+            rows = self._read_raw()
+            used = {f"agent-{r['agent']}" for r in rows} | {f"scenario-{r['scenario']}" for r in rows}
             for name, cfg in configs.items():
-                if name.startswith("agent-") and name[len("agent-"):] not in ran:
-                    continue  # no episode of this agent yet (a run in parts): nothing to mix
-                self._check_saved_config(name, cfg)
+                if name in used:  # a config no row uses yet (a run in parts, a stopped set-up): nothing to mix
+                    self._check_saved_config(name, cfg)
             if self.missing_columns:
                 print(f"{self.episodes_csv}: written by an older version without the columns "
                       f"{', '.join(self.missing_columns)}; the resumed episodes do not record them either",
