@@ -1,10 +1,13 @@
 """Results files survive damage: torn rows, empty files, bad headers, changed configs, killed
 workers, damaged traces, a non-writable --out (issue 11, cases 4-7 and 13); a lost
-experiment.yaml, and folders of an older version."""
+experiment.yaml, a stop or a full disk between a trace and its row, a full disk in the report,
+and folders of an older version."""
 
 from __future__ import annotations
 
+import builtins
 import csv
+import errno
 import json
 import os
 import shutil
@@ -17,7 +20,9 @@ from pathlib import Path
 import pytest
 import yaml
 
+import agents.evaluation.results as results_module
 from agents.evaluation.cli import main
+from agents.evaluation.interrupts import Interrupted
 from agents.evaluation.results import ResultsDir, write_atomic
 from agents.evaluation.runner import COLUMNS, TIMING_COLUMNS
 
@@ -324,6 +329,108 @@ def test_a_folder_whose_experiment_yaml_is_lost_is_refused_and_left_alone(comple
     assert err.count("\n") == 1 and "but no experiment.yaml" in err, err
     assert f"restore {out / 'experiment.yaml'}" in err and "choose another --out" in err, err
     assert _files(out) == before
+
+
+def _failing_write(monkeypatch, target: Path, failure: BaseException) -> None:
+    """The first write of ``target`` (through write_atomic's temporary file) writes half of its
+    text, then raises ``failure``: a full disk (ENOSPC) or a Ctrl-C in the middle of it."""
+    real_open = builtins.open
+    armed = [True]
+
+    def fake_open(file, mode="r", *args, **kwargs):
+        fh = real_open(file, mode, *args, **kwargs)
+        path = Path(file)
+        if armed[0] and "w" in mode and path.parent == target.parent and path.name.startswith(f".{target.name}.tmp"):
+            armed[0] = False
+            write = fh.write
+
+            def torn_write(text: str) -> int:
+                write(text[: len(text) // 2])
+                fh.flush()
+                raise failure
+
+            fh.write = torn_write
+        return fh
+
+    monkeypatch.setattr(results_module, "open", fake_open, raising=False)  # results.py's writes only
+
+
+TWO_AGENTS = ["--scenario", "leader-braking", "--agent", "idm", "--agent", "pd", "--episodes", "2", "--randomized",
+              "--quiet", "--no-figures"]
+
+
+@pytest.fixture(scope="module")
+def complete_two(tmp_path_factory) -> Path:
+    """An uninterrupted run of idm and pd (seed 0 plotted: both keep its trace)."""
+    out = tmp_path_factory.mktemp("complete_two") / "run"
+    assert main(["evaluate", *TWO_AGENTS, "--out", str(out)]) == 0
+    return out
+
+
+@pytest.mark.parametrize(("failure", "code", "says"), [
+    (Interrupted("SIGINT"), 130, "SIGINT: stopped; 2 of 4 episodes are saved"),
+    (OSError(errno.ENOSPC, os.strerror(errno.ENOSPC)), 2, "No space left on device; 2 of 4 episodes are saved"),
+], ids=["Ctrl-C", "disk full"])
+def test_a_row_implies_its_trace(complete_two: Path, tmp_path: Path, monkeypatch, capsys, failure, code, says) -> None:
+    """A stop or a full disk while pd's seed-0 trace is written: the row was appended before the
+    trace, so it stayed without it, --resume counted the episode done and the trace (and pd's
+    curve in the figure) was lost for good. Now the row is written last: the episode runs again
+    and the resumed folder is the uninterrupted run's (rows and traces)."""
+    out = tmp_path / "run"
+    args = ["evaluate", *TWO_AGENTS, "--out", str(out)]
+    _failing_write(monkeypatch, out / "traces" / "leader-braking" / "pd" / "seed0.csv", failure)
+    capsys.readouterr()
+    assert main(args) == code
+    err = capsys.readouterr().err
+    assert says in err and f"--out {out} --resume" in err, err
+    if code == 2:  # the file that could not be written is named (a full disk names none)
+        assert f"cannot write or read {out / 'traces' / 'leader-braking' / 'pd' / 'seed0.csv'}" in err, err
+    monkeypatch.undo()
+    assert main([*args, "--resume"]) == 0
+    assert _two_rows(out) == _two_rows(complete_two)
+    traces = {k: v for k, v in _files(out).items() if k.startswith("traces")}
+    assert traces == {k: v for k, v in _files(complete_two).items() if k.startswith("traces")}
+    assert len(traces) == 2
+
+
+def _two_rows(out: Path) -> list[dict[str, str]]:
+    with open(out / "episodes.csv", newline="", encoding="utf-8") as fh:
+        return [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in csv.DictReader(fh)]
+
+
+def test_a_full_disk_in_the_report_leaves_the_old_summary_and_says_what_to_do(complete: Path, tmp_path: Path,
+                                                                              monkeypatch, capsys) -> None:
+    """summary.json was written in place: a full disk left it torn (invalid JSON) and the error,
+    "[Errno 28] No space left on device", named no file. Now the old file stays whole, the
+    message names the file and says that the episodes are saved and `av-mpc report` finishes."""
+    out = _damaged_copy(complete, tmp_path, 4, lambda t: t)
+    before = (out / "summary.json").read_bytes()
+    real_write_text = Path.write_text
+
+    def torn_write_text(self: Path, data: str, *args, **kwargs) -> int:  # an in-place write on a full disk
+        if self.name == "summary.json":
+            real_write_text(self, data[: len(data) // 2], *args, **kwargs)
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        return real_write_text(self, data, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "write_text", torn_write_text)
+    _failing_write(monkeypatch, out / "summary.json", OSError(errno.ENOSPC, os.strerror(errno.ENOSPC)))
+    capsys.readouterr()
+    assert main(_args(out, "--resume")) == 2  # no episode left: finalize, then the report
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1, err
+    assert f"cannot write or read {out / 'summary.json'}: No space left on device" in err, err
+    assert "all 4 episodes are saved" in err and f"av-mpc report {out}" in err, err
+    assert (out / "summary.json").read_bytes() == before
+    assert not [p.name for p in out.iterdir() if p.name.startswith(".")]  # no temporary file left
+    _failing_write(monkeypatch, out / "report.md", OSError(errno.ENOSPC, os.strerror(errno.ENOSPC)))
+    assert main(["report", str(out), "--no-figures"]) == 2  # the report alone: the same, with its own advice
+    err = capsys.readouterr().err
+    assert err == (f"av-mpc report: error: cannot write or read {out / 'report.md'}: No space left on device; the "
+                   f"episodes are untouched: free space, then run av-mpc report {out} again\n"), err
+    monkeypatch.undo()
+    assert main(["report", str(out), "--no-figures"]) == 0
+    assert json.loads((out / "summary.json").read_text(encoding="utf-8"))["episodes"] == 4
 
 
 def _edit_yaml(path: Path, edit) -> None:

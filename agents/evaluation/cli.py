@@ -9,6 +9,7 @@
 from __future__ import annotations
 
 import argparse
+import errno
 import json
 import os
 import shlex
@@ -392,6 +393,12 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
               f"{', the rest were cancelled' if stage == 'episodes' else ''}.\n"
               f"{_to_finish(stage, args.argv, res.path)}", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except OSError as exc:
+        if stage == "set-up":  # nothing of the run to keep yet (or --out is no place for it)
+            raise
+        print(f"av-mpc evaluate: error: {_one_line(exc)}; {_saved(res, tasks)}; free space (or fix the cause), "
+              f"then {_to_finish(stage, args.argv, res.path)}", file=sys.stderr)
+        return 2
     if not args.quiet:
         print(comparison_table(summary))
         files = ["episodes.csv", "summary.json", "report.md", *([] if args.no_figures else ["figures/"]),
@@ -484,7 +491,14 @@ def check_out_dir(path: Path, what: str) -> None:
 def cmd_report(args: argparse.Namespace) -> int:
     from agents.evaluation.report import comparison_table, progress_line, write_report  # noqa: PLC0415
 
-    summary = write_report(args.dir, figures=not args.no_figures)
+    try:
+        summary = write_report(args.dir, figures=not args.no_figures)
+    except OSError as exc:
+        if exc.errno not in (errno.ENOSPC, errno.EDQUOT):
+            raise
+        print(f"av-mpc report: error: {_one_line(exc)}; the episodes are untouched: free space, then run "
+              f"av-mpc report {shlex.quote(str(args.dir))} again", file=sys.stderr)
+        return 2
     print(progress_line(args.dir) + "\n")
     print(comparison_table(summary))
     return 0

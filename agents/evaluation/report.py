@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from agents.evaluation.figures import make_figures
-from agents.evaluation.results import ResultsDir
+from agents.evaluation.results import ResultsDir, write_atomic
 from agents.evaluation.runner import EXTRA_COLUMNS, EpisodeTask, tasks_of
 from agents.evaluation.sweep import row_cell_id
 from agents.evaluation.sweep_figures import write_sweep_outputs
@@ -385,11 +385,9 @@ def write_report(path: str | Path, figures: bool = True) -> dict[str, Any]:
     paired = paired_differences(rows, reference)
     across = training_seed_summary(rows, experiment_groups(experiment))
     errors = res.final_errors()  # episodes without a row: a failure that a resume completed is not one
-    (res.path / "summary.json").write_text(
-        json.dumps({"experiment": experiment, "episodes": len(rows), "errors": len(errors), "groups": summary,
-                    "reference": reference, "paired": paired, "training_seeds": across}, indent=2),
-        encoding="utf-8",
-    )
+    write_atomic(res.path / "summary.json",  # a full disk leaves the old file, never a torn one
+                 json.dumps({"experiment": experiment, "episodes": len(rows), "errors": len(errors), "groups": summary,
+                             "reference": reference, "paired": paired, "training_seeds": across}, indent=2))
     figure_files = make_figures(res, experiment, summary, draw=figures)
     md = [f"# {experiment.get('name', 'experiment')}", "", experiment.get("description", "").strip(), "",
           f"**{status}.**", "",
@@ -407,7 +405,7 @@ def write_report(path: str | Path, figures: bool = True) -> dict[str, Any]:
     md += sweep_md
     md += [f"![{f.stem}](figures/{f.name})" for f in figure_files + sweep_files]
     md += ["", *video_links(res.path)]
-    (res.path / "report.md").write_text("\n".join(md) + "\n", encoding="utf-8")
+    write_atomic(res.path / "report.md", "\n".join(md) + "\n")
     return summary
 
 

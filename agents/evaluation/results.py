@@ -16,11 +16,12 @@ does not depend on the executor or the number of workers.
 
 Damage (a killed process, a full disk, a hand edit) is survivable: every rewrite goes to a
 temporary file that replaces the old one (``os.replace``, atomic on POSIX), appends write the
-header into an empty file, and :meth:`ResultsDir.repair` (run before every run or resume)
-drops a torn last row, a bad or partial header and malformed rows, keeps every complete row
-and says what it dropped. Resuming checks the saved experiment *and* every saved scenario and
-agent config against the current ones, so a changed YAML cannot mix two configs in one file
-(a config no row uses yet, e.g. of an agent left for a later part of a run in parts
+header into an empty file, an episode's trace is written before its row (a row implies its
+trace), a failed write names its file, and :meth:`ResultsDir.repair` (run before every run or
+resume) drops a torn last row, a bad or partial header and malformed rows, keeps every complete
+row and says what it dropped. Resuming checks the saved experiment *and* every saved scenario and
+agent config against the current ones, so a changed YAML cannot mix two configs in one file (a
+config no row uses yet, e.g. of an agent left for a later part of a run in parts
 ``--only-agent``, or one a stopped set-up did not write, takes its current value); a key a
 saved file does not have counts as its default (a folder of an older version). A folder with
 results but no experiment.yaml is refused: whose they are is unknown.
@@ -42,7 +43,8 @@ import re
 import sys
 import traceback
 import warnings
-from collections.abc import Collection, Iterable
+from collections.abc import Collection, Iterable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -182,15 +184,21 @@ class ResultsDir:
 
     # ------------------------------------------------------------------ writing
     def append(self, result: EpisodeResult) -> None:
-        """Append one row (and flush); a missing or empty file gets the header first."""
-        with open(self.episodes_csv, "a", newline="", encoding="utf-8") as fh:
+        """Write the episode's trace (if kept), then append its row (and flush); a missing or
+        empty file gets the header first.
+
+        The row comes last, so a row implies its trace: an interrupt or a full disk in between
+        leaves a trace without a row, which a resume runs again (and rewrites), never a row
+        whose trace is lost for good (the episode counts as done).
+        """
+        if result.trace is not None:
+            self.write_trace(result.task, result.trace)
+        with _naming(self.episodes_csv), open(self.episodes_csv, "a", newline="", encoding="utf-8") as fh:
             writer = csv.writer(fh)
             if fh.tell() == 0:
                 writer.writerow(self.columns)
             writer.writerow([_fmt(result.row.get(c, "")) for c in self.columns])
             fh.flush()
-        if result.trace is not None:
-            self.write_trace(result.task, result.trace)
 
     def write_trace(self, task: EpisodeTask, trace: dict[str, np.ndarray]) -> None:
         path = self.trace_path(task.scenario, task.agent.name, task.seed, task.cell)
@@ -201,7 +209,8 @@ class ResultsDir:
         write_atomic(path, text.getvalue())
 
     def record_error(self, task: EpisodeTask, exc: BaseException) -> None:
-        with open(self.path / "errors.jsonl", "a", encoding="utf-8") as fh:
+        path = self.path / "errors.jsonl"
+        with _naming(path), open(path, "a", encoding="utf-8") as fh:
             fh.write(json.dumps({
                 "scenario": task.scenario, "agent": task.agent.name, "seed": task.seed, "cell": task.cell,
                 "error": f"{type(exc).__name__}: {exc}",
@@ -426,16 +435,31 @@ def _parse_row(raw: dict[str, str]) -> dict[str, Any]:
 
 def write_atomic(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` through a temporary file in the same directory and
-    ``os.replace``: readers (and a crash) see the old content or the new, never a mix."""
+    ``os.replace``: readers (and a crash, a full disk) see the old content or the new, never a
+    mix. An OSError names ``path`` (see :func:`_naming`)."""
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
     try:
-        with open(tmp, "w", encoding="utf-8", newline="") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
+        with _naming(path):
+            with open(tmp, "w", encoding="utf-8", newline="") as fh:
+                fh.write(text)
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
+
+
+@contextmanager
+def _naming(path: Path) -> Iterator[None]:
+    """Re-raise an OSError of writing ``path`` as one naming ``path``: a full disk fails in
+    write or flush with a bare ``[Errno 28] No space left on device``, and the temporary file
+    of :func:`write_atomic` is no name a user knows."""
+    try:
+        yield
+    except OSError as exc:
+        if exc.errno is None or exc.filename == str(path):
+            raise
+        raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from exc
 
 
 def _plain(data: Any) -> Any:

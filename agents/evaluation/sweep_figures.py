@@ -41,6 +41,7 @@ A figure that cannot be drawn is a warning naming it, not a failed report
 from __future__ import annotations
 
 import csv
+import io
 import itertools
 import math
 from functools import partial
@@ -50,7 +51,7 @@ from typing import Any
 import numpy as np
 
 from agents.evaluation.figures import drawn_or_kept
-from agents.evaluation.results import ResultsDir, safe_name
+from agents.evaluation.results import ResultsDir, safe_name, write_atomic
 from agents.evaluation.sweep import COLUMN_PREFIX, SweepAxis, override_at, parse_axes
 from av_mpc_env.config import deep_merge
 from av_mpc_env.env_config import EgoConfig
@@ -150,10 +151,11 @@ def write_sweep_outputs(res: ResultsDir, rows: list[dict[str, Any]], figures: bo
     if not cells or not any(k.startswith(COLUMN_PREFIX) for k in cells[0]):
         return [], []
     keys = list(dict.fromkeys(k for c in cells for k in c))
-    with open(res.path / "sweep_summary.csv", "w", newline="", encoding="utf-8") as fh:
-        writer = csv.DictWriter(fh, fieldnames=keys)
-        writer.writeheader()
-        writer.writerows(cells)
+    text = io.StringIO()
+    writer = csv.DictWriter(text, fieldnames=keys)
+    writer.writeheader()
+    writer.writerows(cells)
+    write_atomic(res.path / "sweep_summary.csv", text.getvalue())  # the old file or the new, never torn
     md = ["## Sweep cells", "", "Per scenario, agent and cell (`sweep_summary.csv`); the tables above pool the cells.", ""]
     sweep_keys = [k for k in keys if k.startswith(COLUMN_PREFIX)]
     head = [k[len(COLUMN_PREFIX):] for k in sweep_keys]
