@@ -6,4 +6,4 @@ scenarios: [cut-in]
 randomized: true
 agents: [pd, mpc-no-penalty, speed-shaping-mpc-constant-slack, speed-shaping-mpc]
 episodes: 200
-seed: 0
+seed: 100
