@@ -128,6 +128,19 @@ def register_agent(name: str, factory: str, config_file: str | None = None, conf
     _REGISTRY[name] = AgentEntry(factory, config_file, config_class)
 
 
+def agent_entry(name: str) -> AgentEntry | None:
+    """The registration of ``name`` (None for ``rl:PATH`` or an unknown name): what a worker
+    process needs to know an agent registered at run time (:func:`ensure_agent_registered`)."""
+    return _REGISTRY.get(name)
+
+
+def ensure_agent_registered(name: str, entry: AgentEntry) -> None:
+    """Register ``name`` as ``entry`` unless it is known: a fresh worker process knows the
+    built-in agents only, not those a script or notebook registered before the run."""
+    if name not in _REGISTRY:
+        _REGISTRY[name] = entry
+
+
 def available_agents() -> list[str]:
     return sorted(_REGISTRY)
 

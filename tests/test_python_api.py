@@ -53,3 +53,39 @@ def test_run_experiment_refuses_an_env_an_agent_cannot_drive_before_any_episode(
     path.write_text(yaml.safe_dump(exp), encoding="utf-8")
     with pytest.raises(ConfigError, match=r"agent pd on cut-in: action.mode 'velocity', but pd commands acceleration"):
         run_experiment(path)
+
+
+def test_an_agent_registered_at_run_time_runs_in_process_workers() -> None:
+    """Spawned workers know the built-in agents only: an agent registered by the script or
+    notebook failed in every episode with "unknown agent" (sequential runs worked)."""
+    from agents.base import _REGISTRY, register_agent
+
+    register_agent("idm-runtime", "agents.baselines.follower:make_follower", "idm.yaml")  # idm's
+    try:
+        kwargs = {"scenarios": ["stop-line"], "agents": ["idm-runtime"], "episodes": 2, "randomized": True}
+        serial = run_experiment(**kwargs)
+        pooled = run_experiment(**kwargs, executor="process", workers=2)
+        assert list(pooled["seed"]) == [0, 1] and list(pooled["rms_jerk"]) == list(serial["rms_jerk"])
+    finally:
+        _REGISTRY.pop("idm-runtime")
+
+
+def test_an_agent_from_an_interactive_main_is_refused_for_workers(monkeypatch) -> None:
+    """A factory in a notebook's __main__ cannot be imported by a worker: one clear error, up front."""
+    import sys
+    import types
+
+    from agents.base import _REGISTRY, register_agent
+    from agents.baselines.follower import make_follower
+
+    notebook = types.ModuleType("__main__")  # no __file__: an interactive session
+    setattr(notebook, "make_agent", make_follower)  # noqa: B010 - a notebook's function
+    monkeypatch.setitem(sys.modules, "__main__", notebook)
+    register_agent("nb-agent", "__main__:make_agent", "idm.yaml")
+    try:
+        with pytest.raises(ValueError, match=r"agent 'nb-agent' is registered with '__main__:make_agent' \(in __main__ of "
+                                             r"an interactive session\), which process workers cannot import"):
+            run_experiment(scenarios=["stop-line"], agents=["nb-agent"], episodes=2, randomized=True,
+                           executor="process", workers=2)
+    finally:
+        _REGISTRY.pop("nb-agent")

@@ -23,7 +23,15 @@ import gymnasium as gym
 import numpy as np
 
 import av_mpc_env
-from agents.base import Agent, AgentStats, load_agent_config, make_agent
+from agents.base import (
+    Agent,
+    AgentEntry,
+    AgentStats,
+    agent_entry,
+    ensure_agent_registered,
+    load_agent_config,
+    make_agent,
+)
 from agents.evaluation import sweep
 from agents.evaluation.experiment import AgentSpec, Experiment
 from agents.evaluation.interrupts import Interrupted, interrupted_by, single_threaded, worker_init
@@ -66,6 +74,8 @@ class EpisodeTask:
     scenario_entry: ScenarioEntry | None = None
     #: write the episode's video here (``.mp4`` or ``.gif``, :mod:`agents.evaluation.video`)
     video_path: str | None = None
+    #: the agent's registration, for workers to register an agent registered at run time too
+    agent_entry: AgentEntry | None = None
 
     @property
     def key(self) -> tuple[str, str, int, str]:
@@ -134,7 +144,8 @@ def tasks_of(exp: Experiment, trace_seeds: Iterable[int] | None = None, all_trac
                 agent_env = deep_merge(cell_env, agent.env) if agent.env else cell_env
                 tasks += [
                     EpisodeTask(scenario, seed, spec_, exp.randomized, agent_env, all_traces or seed in keep,
-                                sweep.cell_values(cell), exp.scenario_entry(scenario))
+                                sweep.cell_values(cell), exp.scenario_entry(scenario),
+                                agent_entry=agent_entry(agent.agent))
                     for seed in seeds
                 ]
     return tasks
@@ -149,6 +160,8 @@ def run_episode(task: EpisodeTask) -> EpisodeResult:
     start = time.perf_counter()
     if task.scenario_entry is not None:
         ensure_registered(task.scenario_entry)  # a fresh worker process knows the built-ins only
+    if task.agent_entry is not None:
+        ensure_agent_registered(task.agent.agent, task.agent_entry)
     agent = make_agent(task.agent.agent, task.agent.config)
     env = make_env(task, agent)
     video = None
@@ -254,6 +267,8 @@ def run_tasks(
     """
     if executor not in EXECUTORS:
         raise ValueError(f"unknown executor {executor!r}; choose one of {', '.join(EXECUTORS)}")
+    if executor != "sequential" and (executor == "ray" or (workers or 1) > 1):
+        _check_importable_agents(tasks, executor)
     if executor == "sequential" or (executor == "process" and (workers or 1) <= 1):
         yield from _sequential(tasks, on_error)
     elif executor == "process":
@@ -262,6 +277,26 @@ def run_tasks(
         from agents.evaluation.ray_executor import run_ray  # noqa: PLC0415 (ray is optional)
 
         yield from run_ray(tasks, workers, on_error, ray_options)
+
+
+def _check_importable_agents(tasks: Iterable[EpisodeTask], executor: str) -> None:
+    """Refuse, before any episode, an agent registered with a factory (or config class) in the
+    ``__main__`` of an interactive session (a notebook): worker processes cannot import it, so
+    every episode would fail with "unknown agent" or an import error."""
+    import sys  # noqa: PLC0415
+
+    if getattr(sys.modules.get("__main__"), "__file__", None) is not None:
+        return  # a script: spawned workers import it again as their __main__
+    for task in tasks:
+        entry = task.agent_entry
+        if entry is None or not any(t.split(":")[0] == "__main__" for t in (entry.factory, entry.config_class or "")):
+            continue
+        raise ValueError(
+            f"agent {task.agent.agent!r} is registered with {entry.factory!r} (in __main__ of an interactive "
+            f"session), which {executor} workers cannot import: put the factory in a module on the "
+            f"path (e.g. myagents.py, register_agent({task.agent.agent!r}, 'myagents:make_agent')) or run "
+            "with executor='sequential'"
+        )
 
 
 def _handle(
