@@ -361,3 +361,17 @@ def test_training_env_with_another_observation_type_is_refused_before_training(t
     with pytest.raises(ConfigError, match=r"env.observation.type: 'scene', but the RL agents observe 'kinematics'"):
         rl.train("ppo", "cut-in", 10, 0, tmp_path, config={**TINY_PPO, "env": {"observation": {"type": "scene"}}})
     assert not any(tmp_path.iterdir())
+
+
+def test_a_model_without_a_sidecar_is_run_with_a_warning_naming_the_file(ppo_model: Path, tmp_path: Path) -> None:
+    """A model trained outside ``av-mpc train`` (no sidecar) in velocity mode ran in
+    acceleration mode without a word (the same Box): the env it was trained on is unknown."""
+    bare = _copy_model(ppo_model, tmp_path / "mine.zip")
+    with pytest.warns(UserWarning, match=r"mine\.zip has no sidecar mine\.json: it runs on the experiment's env; .*"
+                                         r"write them to .*mine\.json as \{\"env_overrides\": \{\.\.\.\}\}"):
+        assert rl.training_env(f"rl:{bare}") == ({}, f"its sidecar {rl.sidecar_path(bare)}")
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        rl.training_env(f"rl:{ppo_model}")  # with its sidecar: nothing to say

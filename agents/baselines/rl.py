@@ -63,6 +63,7 @@ import json
 import math
 import sys
 import time
+import warnings
 from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
@@ -544,6 +545,12 @@ def training_env(agent: str, config: dict[str, Any] | None = None) -> tuple[dict
         zip_path = resolve_model_file(agent[3:])
         env = _read_sidecar(zip_path).get("env_overrides") or {}
         side = sidecar_path(zip_path)
+        if not side.is_file():  # a model trained outside av-mpc train: its env is not known
+            warnings.warn(
+                f"{zip_path} has no sidecar {side.name}: it runs on the experiment's env; a model trained "
+                "with other env settings of the same spaces (e.g. action.mode velocity, another actuator lag) "
+                f"would drive them wrongly: write them to {side} as {{\"env_overrides\": {{...}}}} "
+                "(the config= you gave gym.make; av-mpc train writes it)", UserWarning, stacklevel=2)
         if not isinstance(env, dict):
             raise ConfigError(f"{side}: env_overrides: expected a mapping of env config overrides, got {env!r}; "
                               "the sidecar is damaged: train the model again")
