@@ -483,3 +483,20 @@ def test_an_older_folder_that_differs_is_still_refused_naming_the_key(complete: 
     capsys.readouterr()
     assert main(_args(out, "--resume")) == 2
     assert differs in capsys.readouterr().err
+
+
+def test_an_agent_config_is_saved_whole_with_its_class_defaults(tmp_path) -> None:
+    """An agent registered without a YAML file was saved as ``{}``: a later change of its class's
+    defaults was not seen by --resume, which mixed rows of both configs in one file."""
+    from agents.base import _REGISTRY, register_agent
+    from agents.evaluation.cli import main
+
+    register_agent("idm-bare", "agents.baselines.follower:make_follower", None, "agents.baselines.follower:FollowerConfig")
+    try:
+        out = tmp_path / "run"
+        assert main(["evaluate", "--scenario", "stop-line", "--agent", "idm-bare", "--quiet", "--no-figures",
+                     "--out", str(out)]) == 0
+        saved = yaml.safe_load((out / "config" / "agent-idm-bare.yaml").read_text(encoding="utf-8"))
+        assert saved["time_headway_s"] == 1.5 and saved["delta"] == 4.0  # the defaults it ran with
+    finally:
+        _REGISTRY.pop("idm-bare")

@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from agents.base import available_agents, load_agent_config, make_agent
+from agents.base import agent_config_class, available_agents, load_agent_config, make_agent
 from agents.evaluation import sweep
 from agents.evaluation.experiment import (
     DEFAULT_EXPERIMENT,
@@ -32,7 +32,7 @@ from agents.evaluation.experiment import (
 )
 from agents.evaluation.interrupts import EXIT_INTERRUPTED, interrupt_name, stop_on_signals
 from av_mpc_env import SCENARIO_NAMES
-from av_mpc_env.config import ConfigError, deep_merge, to_dict
+from av_mpc_env.config import ConfigError, deep_merge, to_dict, with_defaults
 from av_mpc_env.resources import yaml_stems
 
 if TYPE_CHECKING:  # imported when a command runs (the CLI starts without numpy and the runner)
@@ -231,7 +231,9 @@ def resolved_configs(exp: Experiment, run: tuple[str, ...] | None = None,
                     except FileNotFoundError:
                         missing.append(train_command(s))
         base = {"path": a.agent[3:]} if a.agent.startswith("rl:") else load_agent_config(a.agent)
-        configs[f"agent-{a.name}"] = deep_merge(base, a.config)
+        merged = deep_merge(base, a.config)
+        cls = agent_config_class(a.agent)  # saved whole: a default of the class is part of what ran
+        configs[f"agent-{a.name}"] = merged if cls is None else with_defaults(cls, merged)
     if missing:
         commands = list(dict.fromkeys(missing))
         raise FileNotFoundError(
