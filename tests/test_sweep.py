@@ -45,11 +45,13 @@ def test_override_at_copies_a_list_with_one_element_changed() -> None:
 
 
 def test_cells_pair_seeds_and_fix_a_randomized_key(tmp_path: Path) -> None:
+    headway = "agent[follower].time_headway_s"
+    agents = [{"agent": "idm", "cells": {headway: [1.0]}}, {"agent": "idm-follower", "label": "follower"}]
     exp = load_experiment(_write(tmp_path, {"env.ego.actuator.tau_s": [0.25, 1.0],
                                             "env.vehicles.0.timeline.0.accel_mps2": [-3.0],
-                                            "agent[follower].time_headway_s": [1.0, 2.0]}))
+                                            headway: [1.0, 2.0]}, agents=agents))
     tasks = tasks_of(exp)
-    assert len(tasks) == 2 * 2 * 2 * 2  # tau x headway cells x 2 agents x 2 seeds
+    assert len(tasks) == 2 * (2 + 1) * 2  # tau x (follower's 2 headway cells + idm's 1) x 2 seeds
     assert {t.seed for t in tasks} == {0, 1}
     assert len({t.key for t in tasks}) == len(tasks)
     first = tasks[0]
@@ -302,3 +304,13 @@ def test_the_episode_count_line_has_the_factors_of_what_runs(tmp_path: Path, cap
     assert episode_count(fewer, tasks_of(fewer), 1) == (
         "3 episodes: 1 scenario(s) x 2 sweep cells x 2 agent(s) x 1 seed(s) at most (some agents run on fewer "
         "scenarios or cells); 1 already done, 2 to run")
+
+
+def test_an_agent_an_agent_axis_does_not_change_is_kept_to_one_value(tmp_path: Path) -> None:
+    """idm ran the same episodes once per value of agent[follower].time_headway_s, and the report
+    pooled the copies (n = 4 from 2 distinct episodes, intervals too narrow)."""
+    with pytest.raises(ConfigError, match=r"sweep agent\[follower\]\.time_headway_s: agent idm does not change along "
+                                          r"it and would run the same episodes once per value \(2 copies pooled as "
+                                          r"samples\); keep it to one value: \{agent: idm, label: idm, cells: "
+                                          r"\{agent\[follower\]\.time_headway_s: \[1\.0\]\}\}"):
+        load_experiment(_write(tmp_path, {"agent[follower].time_headway_s": [1.0, 2.0]}))

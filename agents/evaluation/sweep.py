@@ -337,6 +337,29 @@ def check_agent_specs(exp: Experiment) -> None:
     for agent in exp.agents:
         _check_cells(exp, agent)
         _check_agent_env(exp, agent)
+    _check_untargeted_agents(exp)
+
+
+def _check_untargeted_agents(exp: Experiment) -> None:
+    """Refuse an ``agent[<label>]`` axis whose cells another agent runs in more than one of: that
+    agent's episodes do not change along the axis, so it would run the same episodes once per
+    value and the report would pool the copies as independent samples (n doubled, intervals too
+    narrow). Such an agent is kept to one value with ``cells:``."""
+    for scenario in exp.scenarios:
+        for axis in axes_for(exp, scenario):
+            if axis.target != "agent" or axis.agent_label is None or len(axis.values) < 2:
+                continue
+            for agent in exp.agents:
+                if agent.name == axis.agent_label or not agent.runs_on(scenario):
+                    continue
+                allowed = agent.cells.get(axis.key, axis.values)
+                if len({value_key(v) for v in allowed}) > 1:
+                    raise ConfigError(
+                        f"sweep {axis.key}: agent {agent.name} does not change along it and would run the same "
+                        f"episodes once per value ({len(allowed)} copies pooled as samples); keep it to one "
+                        f"value: {{agent: {agent.agent}, label: {agent.name}, cells: {{{axis.key}: "
+                        f"[{fmt_value(axis.values[0])}]}}}}"
+                    )
 
 
 def _check_agent_env(exp: Experiment, agent: AgentSpec) -> None:
