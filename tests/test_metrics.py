@@ -105,3 +105,22 @@ def test_reward_band_terms_read_the_last_sample_by_default_and_the_decision_mean
     np.testing.assert_allclose([t["comfort"] for t in terms], per_decision_mean(trace["accel_mps2"], m.comfort_accel_mps2))
     assert min(t["jerk"] for t in terms[1:]) > 90.0  # a 10 m/s^2 jump in one 0.02 s step, over 5 steps
     assert [t["speed"] for t in terms] == [t["speed"] for t in last]  # the other terms are unchanged
+
+
+def test_the_samples_end_at_the_collision() -> None:
+    """After a collision highway-env stops the crashed car (a = -v) for the rest of the
+    decision; those samples entered the comfort metrics (|a| up to the speed, beyond the
+    actuator's limits, and jerk spikes of ~10^3 m/s^3 that made the crash dominate rms jerk)."""
+    env = gym.make(av_mpc_env.env_id("cut-in", randomized=True), config={"metrics": {"trace": True}})
+    env.reset(seed=100)
+    info: dict = {}
+    for _ in range(1000):  # zero acceleration: the cutter is hit
+        _, _, terminated, truncated, info = env.step(np.zeros(env.action_space.shape, np.float32))
+        if terminated or truncated:
+            break
+    m, trace = info["episode_metrics"], info["episode_trace"]
+    assert m["collision"] and info["crashed"]
+    lo, hi = env.unwrapped.cfg.ego.actuator.accel_limits_mps2
+    assert -lo >= m["max_abs_accel"] and m["max_abs_jerk"] < 100.0  # no crash braking in them
+    v, a = np.asarray(trace["speed_mps"]), np.asarray(trace["accel_mps2"])
+    assert not np.any(np.isclose(a[1:], -v[:-1]) & (v[:-1] > 0.5))  # no sample of a = -v

@@ -325,9 +325,11 @@ class ScenarioEnv(AbstractEnv):
         frames = self.cfg.frames_per_decision
         dt = 1.0 / self.cfg.simulation_frequency
         for frame in range(frames):
+            crashed = self.vehicle.crashed
             self.road.act()
             self.road.step(dt)  # counts the step: road.sim_steps
-            self.recorder.record_road(self.road, self.vehicle)
+            if not crashed:  # the samples end at the collision: after it highway-env stops the car (a = -v)
+                self.recorder.record_road(self.road, self.vehicle)
             if frame < frames - 1:
                 self._automatic_rendering()
         self.decision_steps += 1
