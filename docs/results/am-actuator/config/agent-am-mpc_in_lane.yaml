@@ -40,6 +40,7 @@ obstacles:
   headway_s: 0.6
   road_margin_m: 0.0
   stop_margin_m: 0.5
+  compact_rows: true
 iteration:
   max_iterations: 6
   epsilon: 0.001
@@ -52,6 +53,7 @@ iteration:
   solver: fast
   backend: clarabel
   max_solver_iterations: 50
+  convergence: step
 sysid:
   step_mps: 0.5
   settle_steps: 30
@@ -59,6 +61,7 @@ sysid:
   env_id: null
   env_config: null
   seed: 0
+  step_mps2: 0.5
 task:
   return_clear_behind_m: 15.0
   return_clear_ahead_m: 30.0

@@ -18,3 +18,7 @@ train:
   - 256
   - 256
   torch_threads: 1
+  target_entropy: auto
+  use_sde: false
+model_name: null
+domain_randomization: []

@@ -3,3 +3,10 @@ comfort_decel_mps2: 5.0
 time_headway_s: 1.5
 min_gap_m: 10.0
 delta: 4.0
+stop_line_gap_m: 0.5
+rear_ttc_s: 6.0
+rear_speed_margin_mps: 2.0
+rear_escape_accel_mps2: 3.0
+accept_rear_ttc_s: 6.0
+accept_min_gap_m: 10.0
+return_free_m: 60.0

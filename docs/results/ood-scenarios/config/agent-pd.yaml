@@ -18,3 +18,5 @@ reference:
   leader_prediction: constant_acceleration
 actuator_tau_s: 0.5
 lane_keeping: true
+a_s_min_mps2: -0.981
+u_s_min_mps3: -1.25

@@ -20,3 +20,5 @@ train:
   - 64
   - 64
   torch_threads: 1
+model_name: null
+domain_randomization: []

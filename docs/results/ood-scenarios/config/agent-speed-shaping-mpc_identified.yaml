@@ -45,8 +45,10 @@ sysid:
   env_id: null
   env_config: null
   seed: 0
+  step_mps: 0.5
 fallback_max_age_steps: 10
 lane_keeping: true
 standstill_speed_mps: 0.5
 safety:
   emergency_brake: true
+actuator_tau_s: null
