@@ -121,6 +121,6 @@ def test_the_samples_end_at_the_collision() -> None:
     m, trace = info["episode_metrics"], info["episode_trace"]
     assert m["collision"] and info["crashed"]
     lo, hi = env.unwrapped.cfg.ego.actuator.accel_limits_mps2
-    assert -lo >= m["max_abs_accel"] and m["max_abs_jerk"] < 100.0  # no crash braking in them
+    assert max(-lo, hi) >= m["max_abs_accel"] and m["max_abs_jerk"] < 100.0  # no crash braking in them
     v, a = np.asarray(trace["speed_mps"]), np.asarray(trace["accel_mps2"])
     assert not np.any(np.isclose(a[1:], -v[:-1]) & (v[:-1] > 0.5))  # no sample of a = -v
