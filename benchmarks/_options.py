@@ -95,7 +95,9 @@ def config_range(cls: type, key: str) -> str:
 
 
 def json_object(text: str) -> dict[str, Any]:
-    """An argparse type: a JSON object (a mapping of config overrides)."""
+    """An argparse type: a JSON object (a mapping of config overrides). The CLI's
+    ``_json_mapping`` says the same; it is not imported here because ``step_time_regression``'s
+    parent process, which uses this type, must import no checkout's package."""
     try:
         value = json.loads(text)
     except json.JSONDecodeError as exc:
