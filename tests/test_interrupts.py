@@ -84,12 +84,17 @@ def _wait_group_gone(pgid: int, timeout_s: float) -> list[str]:
 def _signal_and_time(proc: subprocess.Popen, sig: int) -> tuple[float, str]:
     os.killpg(proc.pid, sig)
     t0 = time.monotonic()
+    _, err = _exit_of(proc)
+    return time.monotonic() - t0, err
+
+
+def _exit_of(proc: subprocess.Popen) -> tuple[str, str]:
+    """stdout and stderr of the signalled ``proc`` once it ended (its group killed after 60 s)."""
     try:
-        _, err = proc.communicate(timeout=60)
+        return proc.communicate(timeout=60)
     except subprocess.TimeoutExpired:
         os.killpg(proc.pid, signal.SIGKILL)
         raise AssertionError("the run was still alive 60 s after the signal") from None
-    return time.monotonic() - t0, err
 
 
 def _stop_run(tmp_path: Path, out: Path, sig: int, workers: str) -> None:
@@ -111,6 +116,97 @@ def test_one_signal_stops_the_run_keeping_rows(tmp_path: Path, sig: int, workers
     """Cases 1-2: the first SIGTERM (process pool) or Ctrl-C (sequential) stops within 5 s,
     keeps the rows and says how to resume."""
     _stop_run(tmp_path, tmp_path / "run", sig, workers)
+
+
+#: ``av-mpc evaluate`` whose SIGTERM is handled at the worst place: just after the main thread
+#: took the lock of a future still to finish (``threading.Condition.__enter__`` returns: the lock
+#: is taken, the ``with`` not yet entered), the first time after 3 rows. Prints "signal" then.
+LOCK_TAKEN = textwrap.dedent("""
+    import signal, sys
+    from concurrent.futures import Future
+    import agents.evaluation.results as results
+    from agents.evaluation.cli import main
+
+    rows, fired = [], []
+    append = results.ResultsDir.append
+
+    def counting_append(self, result):
+        append(self, result)
+        rows.append(result.task.key)
+
+    def lock_taken(frame, event, arg):
+        cond = frame.f_locals.get("self")
+        if event == "return" and not fired and any(
+                isinstance(f, Future) and f._condition is cond and f._state in ("PENDING", "RUNNING")
+                for f in frame.f_back.f_locals.values()):
+            fired.append(frame.f_back.f_code.co_name)
+            sys.settrace(None)
+            print("signal", flush=True)
+            signal.raise_signal(signal.SIGTERM)  # its handler runs here, with the lock taken
+        return lock_taken
+
+    def tracer(frame, event, arg):
+        caller = frame.f_back
+        if (len(rows) >= 3 and not fired and frame.f_code.co_name == "__enter__" and caller is not None
+                and frame.f_code.co_filename.endswith("threading.py") and "concurrent" in caller.f_code.co_filename):
+            return lock_taken
+        return None
+
+    results.ResultsDir.append = counting_append
+    sys.settrace(tracer)  # the main thread's
+    sys.exit(main(sys.argv[1:]))
+""")
+
+
+def test_a_signal_just_after_the_main_thread_took_a_lock_of_the_pool_still_stops_the_run(tmp_path: Path) -> None:
+    """The SIGTERM of a --workers 2 run hung once (under load): the signal handler raised just
+    after the main thread had taken the lock of a future in ``concurrent.futures.wait``; the lock
+    stayed taken, the pool's manager thread blocked on it when it failed the killed workers'
+    episodes, and the exit, which joins that thread, never came. Here the signal lands exactly
+    there; the run stops as from anywhere else."""
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-c", LOCK_TAKEN, *_args(tmp_path, out, "--workers", "2")], cwd=ROOT,
+                            start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == "signal", proc.communicate()
+    _, err = _exit_of(proc)
+    assert proc.returncode == 130, err
+    kept = _rows(out)
+    assert 3 <= len(kept) < 40
+    assert f"SIGTERM: stopped; {len(kept)} of 40 episodes are saved" in err, err
+    assert not _wait_group_gone(proc.pid, 10.0)
+
+
+#: A worker killed while it sent a result: a result over 16 KiB (an episode with its trace) is
+#: sent as a header, then the rest; here the header alone is in the pipe, as the worker left it.
+HALF_A_RESULT = textwrap.dedent("""
+    import multiprocessing, os, struct, time
+    from concurrent.futures import ProcessPoolExecutor
+    from agents.evaluation.runner import _stop_pool
+
+    pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"))
+    pool.submit(os.getpid).result()  # a worker and the pool's manager thread run
+    manager = pool._executor_manager_thread
+    os.write(pool._result_queue._writer.fileno(), struct.pack("!i", 20000))  # 20000 bytes follow: never
+    time.sleep(0.5)  # the manager thread reads the header, then waits for the rest
+    _stop_pool(pool)
+    manager.join(20)
+    print("still reading" if manager.is_alive() else "ended", flush=True)
+""")
+
+
+def test_a_worker_killed_while_it_sent_a_result_does_not_hold_up_the_exit() -> None:
+    """The pool's manager thread read the rest of the result for ever, and the exit of the
+    run, which joins that thread, never came; now it ends once the workers are killed."""
+    proc = subprocess.Popen([sys.executable, "-c", HALF_A_RESULT], cwd=ROOT, start_new_session=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "ended"
+        _, err = _exit_of(proc)
+        assert proc.returncode == 0, err
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
 
 
 def test_resume_after_sigint_gives_the_uninterrupted_rows(tmp_path: Path) -> None:

@@ -6,6 +6,9 @@
   queued episodes, stops its workers and the CLI keeps every finished row and says which
   command finishes the run; a second signal while that happens ends the process at once
   (``os._exit(130)``) after killing the worker processes it knows of.
+* :func:`held_back`: a block of the main thread the :class:`Interrupted` must not leave half-way
+  - code of :mod:`concurrent.futures` that holds a lock its manager thread needs - gets it at
+  its end instead (and a wait in the block is ended at once).
 * :func:`interrupted_by`: whether a failed episode failed *because* it was interrupted (a
   ``KeyboardInterrupt`` in a worker, reported back wrapped, or caught and re-raised as another
   exception by library code). The executors treat such a failure as an interrupt of the run,
@@ -25,7 +28,7 @@ import os
 import signal
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 
 #: How often a worker checks that its parent is alive [s].
@@ -113,10 +116,14 @@ def stop_on_signals() -> Iterator[None]:
         os._exit(EXIT_INTERRUPTED)
 
     def first(signum, frame) -> None:
-        global _received
+        global _received, _held
         for s in signals:
             signal.signal(s, hard_exit)
         _received = signal.Signals(signum).name
+        if _holding is not None:  # in a held_back() block: it raises at its end
+            _held = _received
+            _holding()
+            return
         raise Interrupted(_received)
 
     for s in signals:
@@ -127,6 +134,46 @@ def stop_on_signals() -> Iterator[None]:
         if signal.getsignal(signal.SIGINT) is first:  # not interrupted
             for s, handler in previous.items():
                 signal.signal(s, handler)
+
+
+#: While the main thread is in a :func:`held_back` block: its ``wake`` (None: not in one).
+_holding: Callable[[], None] | None = None
+#: The signal a :func:`held_back` block holds back (None: none).
+_held: str | None = None
+
+
+def _no_wait() -> None:
+    pass
+
+
+@contextmanager
+def held_back(wake: Callable[[], None] = _no_wait) -> Iterator[None]:
+    """The :class:`Interrupted` of a :func:`stop_on_signals` block raised at the end of this
+    block, not where the signal lands in it; ``wake()`` (called by the signal handler) ends a
+    wait of the block, e.g. by putting a token into the queue it waits on (a ``SimpleQueue``:
+    its ``put`` may be called from a signal handler).
+
+    Why: Python runs a signal handler between any two bytecodes of the main thread, also inside
+    :mod:`concurrent.futures`, whose ``Future`` locks (``threading.Condition``, taken in Python
+    code) and whose queue locks its manager thread needs too. An exception raised just after
+    such a lock was taken leaves it taken for good: the manager thread then blocks when it marks
+    the killed workers' episodes failed, and the exit, which joins that thread, never comes (the
+    test of a SIGTERM of a ``--workers 2`` run hung once). Outside a :func:`stop_on_signals`
+    block, or in another thread, the block changes nothing; a second signal still ends the
+    process at once.
+    """
+    global _holding, _held
+    if _holding is not None or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    _held, _holding = None, wake
+    try:
+        yield
+    finally:
+        _holding = None  # first: a signal from here on raises at once
+        held, _held = _held, None
+        if held is not None:
+            raise Interrupted(held)
 
 
 def watch_parent(parent_pid: int, poll_s: float = PARENT_POLL_S) -> threading.Thread:

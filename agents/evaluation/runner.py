@@ -14,6 +14,7 @@ from __future__ import annotations
 import itertools
 import json
 import os
+import queue
 import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field, replace
@@ -34,7 +35,7 @@ from agents.base import (
 )
 from agents.evaluation import sweep
 from agents.evaluation.experiment import AgentSpec, Experiment
-from agents.evaluation.interrupts import Interrupted, interrupted_by, single_threaded, worker_init
+from agents.evaluation.interrupts import Interrupted, held_back, interrupted_by, single_threaded, worker_init
 from av_mpc_env.config import deep_merge
 from av_mpc_env.registry import ScenarioEntry, ensure_registered
 
@@ -342,35 +343,48 @@ def _process_pool(tasks, workers, on_error) -> Iterator[EpisodeResult]:
     killed and the queued episodes cancelled at once, instead of ``ProcessPoolExecutor``'s
     default of waiting for every queued episode. Workers ignore SIGINT and die with this
     process (:func:`~agents.evaluation.interrupts.worker_init`).
+
+    Every call into the pool is in a :func:`~agents.evaluation.interrupts.held_back` block: a
+    signal landing in ``concurrent.futures`` code could leave a lock of a future taken, and the
+    exit would wait forever for the pool's manager thread. So finished futures come through a
+    ``SimpleQueue`` (their done-callbacks put them there, the signal handler puts ``None``),
+    not ``concurrent.futures.wait``.
     """
-    from concurrent.futures import FIRST_COMPLETED, wait  # noqa: PLC0415
     from concurrent.futures.process import BrokenProcessPool  # noqa: PLC0415
 
-    pool = _new_pool(workers)
-    queue = iter(tasks)
+    done: queue.SimpleQueue = queue.SimpleQueue()  # finished futures; None: a signal came
+    with held_back():
+        pool = _new_pool(workers)
+    pending = iter(tasks)
     futures: dict = {}
     finished = broken = False
     try:
         while True:
-            if broken:  # a worker died: its episodes failed (reported), the rest run in a new pool
-                pool.shutdown(wait=False)
-                pool, broken = _new_pool(workers), False
-            for task in itertools.islice(queue, max(0, 2 * workers - len(futures))):
-                futures[pool.submit(run_episode, task)] = task
-            if not futures:
-                break
-            done, _ = wait(futures, return_when=FIRST_COMPLETED)
-            for fut in done:
-                task = futures.pop(fut)
-                try:
-                    result = fut.result()
-                except BrokenProcessPool as exc:
-                    _handle(task, exc, on_error)
-                    broken = True
+            with held_back(lambda: done.put(None)):  # an interrupt raises at the end of the block
+                if broken:  # a worker died: its episodes failed (reported), the rest run in a new pool
+                    pool.shutdown(wait=False)
+                    pool, broken = _new_pool(workers), False
+                for task in itertools.islice(pending, max(0, 2 * workers - len(futures))):
+                    fut = pool.submit(run_episode, task)
+                    futures[fut] = task, pool
+                    fut.add_done_callback(done.put)
+                if not futures:
+                    break
+                fut = done.get()
+                if fut is None:
                     continue
-                except Exception as exc:  # noqa: BLE001 - reported, the run goes on
-                    _handle(task, exc, on_error)
-                    continue
+                task, fut_pool = futures.pop(fut)
+                exc = fut.exception()
+                if exc is None:
+                    result: EpisodeResult = fut.result()
+            if isinstance(exc, BrokenProcessPool):
+                _handle(task, exc, on_error)
+                broken = broken or fut_pool is pool  # not again for the other episodes of a replaced pool
+            elif isinstance(exc, Exception):  # reported, the run goes on
+                _handle(task, exc, on_error)
+            elif exc is not None:
+                raise exc
+            else:
                 yield result
         finished = True
     finally:
@@ -393,15 +407,26 @@ def _stop_pool(pool) -> None:
 
     ``ProcessPoolExecutor`` has no public way to stop running workers before Python 3.14
     (``kill_workers``); before that, its private ``_processes`` map is the only handle.
+
+    Then this process closes its end of the results pipe, which only the workers write to:
+    a worker killed while it sent a result (a large one - a trace - goes in pieces: a header,
+    then the rest) leaves the pool's manager thread reading the rest, which never comes, and
+    the exit of this process, which joins that thread, waits for ever. With every writing end
+    closed, that read ends (end of file), and the thread with it.
     """
-    stop = getattr(pool, "kill_workers", None)
-    if callable(stop):
-        stop()
-    else:
-        for proc in list((getattr(pool, "_processes", None) or {}).values()):
-            try:
-                proc.kill()
-            except (OSError, ValueError):
-                pass
-    pool.shutdown(wait=False, cancel_futures=True)
+    with held_back():
+        results = getattr(pool, "_result_queue", None)
+        stop = getattr(pool, "kill_workers", None)
+        if callable(stop):
+            stop()
+        else:
+            for proc in list((getattr(pool, "_processes", None) or {}).values()):
+                try:
+                    proc.kill()
+                except (OSError, ValueError):
+                    pass
+        pool.shutdown(wait=False, cancel_futures=True)
+        writer = getattr(results, "_writer", None)
+        if writer is not None:
+            writer.close()
 
