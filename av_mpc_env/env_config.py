@@ -219,6 +219,12 @@ class RandomRange:
         """With ``integer: true``: the smallest and largest integer in ``[low, high]``."""
         return math.ceil(self.low), math.floor(self.high)
 
+    @property
+    def integer_values(self) -> range:
+        """Every integer in ``[low, high]``: the draws of an integer range."""
+        lo, hi = self.integers
+        return range(lo, hi + 1)
+
     def draw(self, rng: np.random.Generator) -> float | int:
         """One value: uniform on ``[low, high]``, or with ``integer: true`` each integer in it
         equally likely."""
@@ -489,7 +495,7 @@ class ScenarioConfig:
         ]:
             lane_r, x_r = ranges.get(f"{name}.lane"), ranges.get(f"{name}.x_m")
             # a lane range is an integer one here: a non-integer end failed its probe
-            lanes = range(lane_r[1].integers[0], lane_r[1].integers[1] + 1) if lane_r else range(lane, lane + 1)
+            lanes = lane_r[1].integer_values if lane_r else range(lane, lane + 1)
             xs = (float(x_r[1].ends[0]), float(x_r[1].ends[1])) if x_r else (x, x)
             spans.append((name, lanes, xs, [r for r in (x_r, lane_r) if r is not None]))
         length = VEHICLE_LENGTH_M
@@ -500,8 +506,7 @@ class ScenarioConfig:
                 if not (drawn_a or drawn_b) or not common or lo >= length or hi <= -length:
                     continue  # a pair without ranges is _check_geometry's
                 drawn = drawn_a + drawn_b
-                keys = ", ".join(f"{i} (key {r.key!r}, range {r.span})" for i, r in sorted(drawn, key=lambda d: d[0]))
-                head = f"{where}.randomization.{keys}"
+                head = _ranges_head(where, sorted(drawn, key=lambda d: d[0]))
                 if len(drawn) == 1 and drawn[0][1].key.endswith(".x_m"):  # one x range: say which draws fail
                     other, x_other = (name_a, a_lo) if drawn_b else (name_b, b_lo)
                     r_lo, r_hi = (float(e) for e in drawn[0][1].ends)
@@ -529,13 +534,13 @@ class ScenarioConfig:
         if sim_r is None and pol_r is None:
             return
         # integer ranges here: a non-integer end failed its probe (the fields are integers)
-        sims = range(sim_r[1].integers[0], sim_r[1].integers[1] + 1) if sim_r else (self.simulation_frequency,)
-        pols = range(pol_r[1].integers[0], pol_r[1].integers[1] + 1) if pol_r else (self.policy_frequency,)
+        sims = sim_r[1].integer_values if sim_r else (self.simulation_frequency,)
+        pols = pol_r[1].integer_values if pol_r else (self.policy_frequency,)
         bad = list(itertools.islice(((s, p) for s in sims for p in pols if s % p), 10))
         if not bad:
             return
         drawn = sorted((d for d in (sim_r, pol_r) if d is not None), key=lambda d: d[0])
-        head = f"{where}.randomization." + ", ".join(f"{i} (key {r.key!r}, range {r.span})" for i, r in drawn)
+        head = _ranges_head(where, drawn)
         if sim_r is None:
             sim = self.simulation_frequency
             what = (f"draws {', '.join(str(p) for _, p in bad)} Hz do not divide simulation_frequency {sim} Hz; "
@@ -568,6 +573,11 @@ class ScenarioConfig:
 
 def _divisors(n: int) -> list[int]:
     return [d for d in range(1, n + 1) if n % d == 0]
+
+
+def _ranges_head(where: str, drawn: list[tuple[int, RandomRange]]) -> str:
+    """The start of a message refusing ranges drawn together: each index, key and range."""
+    return f"{where}.randomization." + ", ".join(f"{i} (key {r.key!r}, range {r.span})" for i, r in drawn)
 
 
 #: The end of a message refusing a randomization range.
