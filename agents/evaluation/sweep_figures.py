@@ -99,8 +99,11 @@ def _modelled_tau(res: ResultsDir, scenario: str, agent: str, cell: dict[str, An
     """The lag ``agent`` assumes in ``cell`` (see the module doc); the scenario's nominal tau
     when it has no lag model, a modelled tau of 0 (no lag inversion) included."""
     tau = _lag_model_s(_cell_agent_config(res, agent, cell)[0])
-    if tau is not None:
-        return tau
+    return tau if tau is not None else _nominal_tau(res, scenario)
+
+
+def _nominal_tau(res: ResultsDir, scenario: str) -> float:
+    """The scenario's configured lag [s], saved with the run."""
     scen = res.saved_config(f"scenario-{scenario}")
     return float(scen.get("ego", {}).get("actuator", {}).get("tau_s", EgoConfig().actuator.tau_s))
 
@@ -290,5 +293,6 @@ def _curves(res: ResultsDir, scenario: str, sel: list[dict[str, Any]]) -> dict[s
         tau = _lag_model_s(cfg)
         name = c["agent"] if not swept else f"{c['agent']}, modelled tau {tau or 0.0:g} s" + (
             " (no lag model: vs the nominal)" if tau is None else "")
-        out.setdefault(name, []).append((c[TRUE_TAU] / _modelled_tau(res, scenario, c["agent"], c), c))
+        modelled = tau if tau is not None else _nominal_tau(res, scenario)  # _modelled_tau, config read once
+        out.setdefault(name, []).append((c[TRUE_TAU] / modelled, c))
     return {name: sorted(pts, key=lambda p: p[0]) for name, pts in out.items()}  # by the ratio only, not the cells
