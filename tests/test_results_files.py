@@ -15,13 +15,16 @@ import signal
 import subprocess
 import sys
 import time
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
 import pytest
 import yaml
 
 import agents.evaluation.results as results_module
+from agents.evaluation import runner
 from agents.evaluation.cli import main
+from agents.evaluation.experiment import AgentSpec
 from agents.evaluation.interrupts import Interrupted
 from agents.evaluation.results import ResultsDir, write_atomic
 from agents.evaluation.runner import COLUMNS, TIMING_COLUMNS
@@ -265,6 +268,41 @@ def test_killed_worker_then_resume_reports_no_errors(tmp_path: Path) -> None:
     assert main([*args, "--resume"]) == 0
     assert len(ResultsDir(out).read_rows()) == 12
     assert "12 episodes, 0 errors" in (out / "report.md").read_text()
+
+
+def test_a_worker_dying_between_two_results_leaves_the_run_going(monkeypatch) -> None:
+    """CI once exited 2 ("the process pool is not usable anymore"): the killed worker broke the
+    pool after a result had come and before the next submit, which raised. That episode did not
+    run: it runs in the next pool; the dead worker's episodes are reported as failed."""
+    pools: list = []
+    new_pool = runner._new_pool
+
+    def breaking_pool(workers: int):
+        pool = new_pool(workers)
+        if not pools:  # the first pool: on its third submit, its worker has just died
+            submit, count = pool.submit, [0]
+
+            def submit_after_a_death(*args, **kwargs):
+                count[0] += 1
+                if count[0] == 3:
+                    os.kill(next(iter(pool._processes)), signal.SIGKILL)
+                    end = time.monotonic() + 60
+                    while not pool._broken and time.monotonic() < end:
+                        time.sleep(0.01)
+                return submit(*args, **kwargs)
+
+            pool.submit = submit_after_a_death
+        pools.append(pool)
+        return pool
+
+    monkeypatch.setattr(runner, "_new_pool", breaking_pool)
+    tasks = [runner.EpisodeTask("leader-braking", seed, AgentSpec("idm"), randomized=True,
+                                env_config={"duration_s": 2.0}) for seed in range(6)]
+    failed: list = []
+    done = list(runner.run_tasks(tasks, "process", 2, lambda task, exc: failed.append((task.seed, exc))))
+    assert len(pools) == 2
+    assert failed and all(isinstance(exc, BrokenProcessPool) for _, exc in failed)
+    assert sorted([r.task.seed for r in done] + [seed for seed, _ in failed]) == list(range(6))
 
 
 @pytest.mark.parametrize(("name", "content"), [

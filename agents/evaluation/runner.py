@@ -364,11 +364,10 @@ def _process_pool(tasks, workers, on_error) -> Iterator[EpisodeResult]:
                 if broken:  # a worker died: its episodes failed (reported), the rest run in a new pool
                     pool.shutdown(wait=False)
                     pool, broken = _new_pool(workers), False
-                for task in itertools.islice(pending, max(0, 2 * workers - len(futures))):
-                    fut = pool.submit(run_episode, task)
-                    futures[fut] = task, pool
-                    fut.add_done_callback(done.put)
+                pending, broken = _fill(pool, pending, futures, 2 * workers, done.put)
                 if not futures:
+                    if broken:
+                        continue
                     break
                 fut = done.get()
                 if fut is None:
@@ -392,6 +391,30 @@ def _process_pool(tasks, workers, on_error) -> Iterator[EpisodeResult]:
             pool.shutdown(wait=True)
         else:
             _stop_pool(pool)
+
+
+def _fill(pool, pending: Iterator[EpisodeTask], futures: dict, in_flight: int,
+          on_done: Callable) -> tuple[Iterator[EpisodeTask], bool]:
+    """Submit episodes until ``in_flight`` are in ``futures`` (future -> (task, pool)).
+
+    Returns the tasks still to submit and whether the pool turned out broken: a worker can die
+    after the last result came and before this submit, and ``submit`` then raises
+    ``BrokenProcessPool``; that task did not run, so it goes back in front of the others, for
+    the next pool (the episodes the dead worker had are reported by their futures).
+    """
+    from concurrent.futures.process import BrokenProcessPool  # noqa: PLC0415
+
+    while len(futures) < in_flight:
+        task = next(pending, None)
+        if task is None:
+            break
+        try:
+            fut = pool.submit(run_episode, task)
+        except BrokenProcessPool:
+            return itertools.chain([task], pending), True
+        futures[fut] = task, pool
+        fut.add_done_callback(on_done)
+    return pending, False
 
 
 def _new_pool(workers: int):
