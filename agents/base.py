@@ -218,6 +218,7 @@ def _entry(name: str) -> AgentEntry:
     if name not in _REGISTRY:
         raise ConfigError(
             f"unknown agent {name!r}; available agents: {', '.join(available_agents())}, "
-            "or rl:PATH for a saved stable-baselines3 model"
+            "or rl:PATH for a saved stable-baselines3 model (your own agent: a module that calls "
+            "register_agent, given with av-mpc evaluate --plugin FILE.py)"
         )
     return _REGISTRY[name]

@@ -125,6 +125,40 @@ def test_workers_run_the_shipped_code_and_configs_and_the_pool_follows_the_clust
         ray.shutdown()
 
 
+def test_a_plugin_agent_is_shipped_to_the_workers_and_runs_there(cluster, tmp_path: Path, monkeypatch) -> None:
+    """A plugin's module is copied into the working_dir: a worker node has no copy of the user's file."""
+    from agents.base import _REGISTRY
+    from agents.evaluation import ray_executor
+
+    (tmp_path / "lib").mkdir()
+    (tmp_path / "lib" / "plugin_ray_agents.py").write_text(
+        "from agents.base import register_agent\n"
+        "register_agent('idm-plugin', 'plugin_ray_agents:make', 'idm.yaml')\n"
+        "def make(config):\n    from agents.baselines.follower import make_follower\n    return make_follower(config)\n")
+    monkeypatch.setattr(sys, "path", list(sys.path))
+    exp = _experiment(tmp_path / "plugin.yaml", ["idm-plugin"], episodes=2, duration_s=3.0)
+    try:
+        assert main(["evaluate", "--experiment", str(exp), "--plugin", str(tmp_path / "lib" / "plugin_ray_agents.py"),
+                     *QUIET, "--executor", "ray", "--ray-address", cluster.address, "--out", str(tmp_path / "r")]) == 0
+        assert [r["agent"] for r in _rows(tmp_path / "r")] == ["idm-plugin", "idm-plugin"]
+
+        def where() -> tuple[str, str]:
+            import plugin_ray_agents
+
+            return plugin_ray_agents.__file__, os.getcwd()
+
+        with ray_executor.runtime_env(("plugin_ray_agents",)) as env:
+            ray.init(address=cluster.address, runtime_env=env, log_to_driver=False)
+        try:
+            module_file, cwd = ray.get(ray.remote(where).remote())
+            assert Path(module_file).is_relative_to(cwd)  # the working_dir's copy, not tmp_path/lib
+        finally:
+            ray.shutdown()
+    finally:
+        _REGISTRY.pop("idm-plugin", None)
+        sys.modules.pop("plugin_ray_agents", None)
+
+
 def test_losing_a_worker_node_mid_run_still_records_every_row_once(cluster, tmp_path: Path) -> None:
     exp = _experiment(tmp_path / "lose-node.yaml", ["idm"], episodes=10, duration_s=20.0, scenario="leader-braking")
     args = ["evaluate", "--experiment", str(exp), *QUIET]

@@ -23,6 +23,7 @@ from agents.evaluation import sweep
 from agents.evaluation.experiment import (
     DEFAULT_EXPERIMENT,
     Experiment,
+    import_plugins,
     known_experiments,
     load_experiment,
     select_agents,
@@ -43,7 +44,8 @@ EPILOG_EVALUATE = f"""
 experiments: {', '.join(known_experiments())} (in configs/experiments/)
 scenarios:   {', '.join(SCENARIO_NAMES)}, or a scenario YAML file (PATH.yaml; shipped
              examples: {', '.join(f'examples/{s}.yaml' for s in yaml_stems('scenarios', 'examples'))})
-agents:      {', '.join(available_agents())}, or rl:PATH (a saved stable-baselines3 model)
+agents:      {', '.join(available_agents())}, or rl:PATH (a saved stable-baselines3 model),
+             or your own: --plugin myagents.py --agent brake (myagents.py calls register_agent)
 
 Writes DIR/episodes.csv (one row per episode: scenario, agent, seed, every metric,
 compute time per step, solver failures, fallbacks, emergency brakes), DIR/traces/, DIR/summary.json,
@@ -95,6 +97,10 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--only-scenario", action="append", metavar="S",
                     help="run only this scenario of the experiment (repeatable); a part of the run as with "
                          "--only-agent (the two combine)")
+    ev.add_argument("--plugin", action="append", metavar="MODULE",
+                    help="import this module or .py file first: it registers your own agents (register_agent, "
+                         "see README, Your own agent on the command line) for --agent and the experiment file "
+                         "(repeatable; the run's experiment.yaml keeps it, so --resume and av-mpc report find it)")
     ev.add_argument("--reference", metavar="A",
                     help="agent (label) the paired differences in the report are taken against "
                          "(default: the reference in the experiment file, else its first agent)")
@@ -200,9 +206,11 @@ def resume_command(argv: list[str], out: Path) -> str:
 
 def resolve_experiment(args: argparse.Namespace) -> Experiment:
     """The experiment the flags ask for, its RL agents on their training envs."""
+    plugins = getattr(args, "plugin", None)
+    import_plugins(plugins or (), "--plugin")  # before the experiment: its agents may be theirs
     exp = load_experiment(args.experiment)
     exp = with_overrides(exp, args.scenario, args.agent, args.episodes, args.seed, args.randomized,
-                         getattr(args, "reference", None))
+                         getattr(args, "reference", None), plugins=plugins)
     return with_training_envs(exp)
 
 

@@ -15,6 +15,7 @@ An experiment is a YAML file in ``configs/experiments/`` (see ``paper-cut-in.yam
     episodes: 1                  # seeds seed .. seed + episodes - 1, the same for every agent
     seed: 0
     reference: pd                # paired differences against this agent (default: the first)
+    plugins: [myagents.py]       # modules or .py files imported first: they register agents (agents.plugins)
     env: {}                      # overrides of every scenario's config
     scenario_overrides: {}       # per scenario: {cut-in: {...}}
     sweep:                       # optional grid of cells (agents.evaluation.sweep)
@@ -135,6 +136,9 @@ class Experiment:
     scenario_sweeps: dict[str, Any] = field(default_factory=dict)  # scenario -> {key path: values}
     scenario_files: dict[str, str] = field(default_factory=dict)  # scenario name -> its YAML file
     reference: str | None = spec(None, doc="agent label of the paired comparisons; default: the first agent")
+    #: modules or ``.py`` files that register agents on import (:mod:`agents.plugins`); a file as
+    #: its absolute path once loaded, so that a resumed run or a report imports it again
+    plugins: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         # an entry with training_seeds is stored as its per-seed agents (idempotent), so
@@ -153,6 +157,8 @@ class Experiment:
         return out
 
     def validate(self, where: str) -> None:
+        # first (their agents and scenarios are named below); saved as imported (a file absolute)
+        object.__setattr__(self, "plugins", import_plugins(self.plugins, f"{where}.plugins"))
         for name, path in self.scenario_files.items():
             try:  # e.g. a resumed run in a new process: register the files again
                 register_scenario(path, name)
@@ -282,10 +288,24 @@ def load_experiment(name_or_path: str | Path) -> Experiment:
     if not path.is_file():
         raise ConfigError(f"experiment file not found: {path}; known experiments: {', '.join(known_experiments())}")
     data = _normalize_agents(load_yaml(path))
+    if isinstance(data.get("plugins"), (list, tuple)):  # first: the agents below may be theirs
+        data = dict(data, plugins=import_plugins(data["plugins"], f"{path.name}.plugins",
+                                                 Path(str(path)).resolve().parent))
     if isinstance(data.get("scenarios"), (list, tuple)):
         names, files = _scenario_refs(data["scenarios"], Path(str(path)).resolve().parent, f"{path.name}.scenarios")
         data = dict(data, scenarios=names, scenario_files={**data.get("scenario_files", {}), **files})
     return from_dict(Experiment, data, where=path.name)
+
+
+def import_plugins(refs: Any, where: str, base_dir: Path | None = None) -> tuple[str, ...]:
+    """Import every plugin of ``refs`` (:func:`agents.plugins.import_plugin`); how the run saves
+    them. ``where``: the key path (``exp.yaml.plugins``, each named with its index) or a flag."""
+    from agents.plugins import import_plugin  # noqa: PLC0415 (agents import this module)
+
+    if isinstance(refs, str):
+        raise ConfigError(f"{where}: expected a list of modules or .py files, got {refs!r}; write [{refs}]")
+    return tuple(dict.fromkeys(import_plugin(ref, where if where.startswith("--") else f"{where}.{i}", base_dir)
+                               for i, ref in enumerate(refs)))
 
 
 def known_experiments() -> list[str]:
@@ -333,6 +353,7 @@ def with_overrides(
     randomized: bool | None = None,
     reference: str | None = None,
     names: ArgumentNames = ArgumentNames(),
+    plugins: list[str] | None = None,
 ) -> Experiment:
     """The experiment with command-line replacements (validated again).
 
@@ -344,6 +365,7 @@ def with_overrides(
     refused (it would run nothing, or silently the experiment's own list).
 
     :param names: what the replacements are called in error messages (default: the CLI flags).
+    :param plugins: modules or ``.py`` files to import and add to the experiment's ``plugins``.
     """
     for key, values in (("scenarios", scenarios), ("agents", agents)):
         if values is not None and not values:
@@ -365,6 +387,8 @@ def with_overrides(
         _check_reference(reference, [a.name for a in data.get("agents", exp.agents)], names.reference)
     elif agents and exp.reference not in agents:
         data["reference"] = None
+    if plugins:
+        data["plugins"] = tuple(dict.fromkeys((*exp.plugins, *import_plugins(plugins, "--plugin"))))
     if scenarios or agents:  # another experiment: named and described after what runs
         preview = replace(exp, **data)
         data["name"], data["description"] = _run_name(preview), _run_description(preview, exp.name)

@@ -65,7 +65,7 @@ import tempfile
 import threading
 import time
 from collections import deque
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -155,13 +155,15 @@ def _config_root() -> Path:
     return root
 
 
-def stage_code(target: Path) -> Path:
+def stage_code(target: Path, modules: Sequence[str] = ()) -> Path:
     """Copy the packages and the config directory into ``target`` (a project-root layout).
 
     Workers import from this copy (Ray puts the ``working_dir`` first on ``sys.path``), and the
     packages find ``configs/`` next to them as in a source checkout; a packaged
     ``av_mpc_env/configs`` is left out, and :func:`runtime_env` blanks ``AV_MPC_CONFIG_DIR`` on
     the workers, so that the driver's configs (whichever directory it reads) are the ones used.
+    ``modules``: the top-level modules of agents registered outside the packages (a plugin's
+    ``myagents``), copied beside them (a file, or a package's folder).
     """
     import importlib  # noqa: PLC0415
 
@@ -170,18 +172,34 @@ def stage_code(target: Path) -> Path:
         src = Path(str(importlib.import_module(name).__file__)).resolve().parent
         shutil.copytree(src, target / name, ignore=ignore)
     shutil.copytree(_config_root(), target / "configs", ignore=shutil.ignore_patterns("__pycache__"))
+    for name in modules:
+        src = Path(str(importlib.import_module(name).__file__)).resolve()
+        if src.name == "__init__.py":
+            shutil.copytree(src.parent, target / name, ignore=ignore)
+        else:
+            shutil.copy2(src, target / src.name)
     return target
 
 
+def agent_modules(tasks: Iterable[EpisodeTask]) -> tuple[str, ...]:
+    """The top-level modules of the tasks' agents registered outside the shipped packages
+    (by a plugin or a script): Ray workers on other nodes have no copy of them otherwise. A
+    ``__main__`` module is left out (a script's: Ray runs it as the driver's own)."""
+    names = {ref.split(":")[0].split(".")[0] for task in tasks if task.agent_entry is not None
+             for ref in (task.agent_entry.factory, task.agent_entry.config_class or "") if ref}
+    return tuple(sorted(names - {*PACKAGES, "__main__"}))
+
+
 @contextmanager
-def runtime_env() -> Iterator[dict[str, Any]]:
-    """The job's ``runtime_env`` (code and configs staged in a temporary ``working_dir``).
+def runtime_env(modules: Sequence[str] = ()) -> Iterator[dict[str, Any]]:
+    """The job's ``runtime_env`` (code and configs staged in a temporary ``working_dir``;
+    ``modules``: see :func:`stage_code`).
 
     The staging directory is removed on exit; Ray has uploaded it by then (``ray.init``
     packs and uploads the working_dir at connection time).
     """
     with tempfile.TemporaryDirectory(prefix="av-mpc-ray-") as tmp:
-        stage = stage_code(Path(tmp) / "project")
+        stage = stage_code(Path(tmp) / "project", modules)
         yield {"working_dir": str(stage), "env_vars": {"OMP_NUM_THREADS": "1", CONFIG_DIR_ENV: ""}}
 
 
@@ -402,7 +420,7 @@ def run_ray(
     ray = _import_ray(loopback=_on_loopback(options.cluster_address()))
     if not tasks:
         return
-    with runtime_env() as env:
+    with runtime_env(agent_modules(tasks)) as env:
         session = connect(ray, options, workers, env)
     try:
         yield from _schedule(ray, list(tasks), workers, on_error, options)
