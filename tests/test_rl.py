@@ -349,7 +349,9 @@ def test_a_model_trained_with_other_observation_settings_runs_or_is_refused_befo
     assert len((out / "episodes.csv").read_text().splitlines()) == 2 and not (out / "errors.jsonl").exists()
     rl.sidecar_path(model).unlink()
     capsys.readouterr()
-    assert main(["evaluate", "--scenario", "cut-in", "--agent", f"rl:{model}", "--quiet", "--out", str(tmp_path / "r2")]) == 2
+    with pytest.warns(UserWarning, match=r"has no sidecar"):  # the warning's own test is below
+        assert main(["evaluate", "--scenario", "cut-in", "--agent", f"rl:{model}", "--quiet",
+                     "--out", str(tmp_path / "r2")]) == 2
     err = capsys.readouterr().err
     assert "was trained on observation space Box(-1.0, 1.0, (25,), float32) but the env gives" in err, err
     assert err.count("\n") == 1 and not (tmp_path / "r2").exists()
