@@ -187,7 +187,7 @@ class JointSCP:
         t0 = time.perf_counter()
         it = self.model.config.iteration
         local = localize(inst)
-        plan = self.model.repaired(local, guess)
+        plan = self.model.repaired(local, guess.v_c, guess.theta_dd)
         info = SolveInfo(ok=True, status="solved", costs=[total_cost(self.model, local, plan)])
         for _ in range(it.max_iterations):
             r = self.layer.solve(local, plan, it.heading_trust_rad, it.velocity_trust_mps)

@@ -119,10 +119,10 @@ def fit_slots(rows: tuple[np.ndarray, np.ndarray, np.ndarray], present: np.ndarr
     if len(keep) > slots:
         raise ValueError(f"{len(keep)} present obstacles but the layer has {slots} slots")
     pad = slots - len(keep)
-    out = []
-    for rows_i, fill in zip(rows, (0.0, 0.0, -1.0)):
-        out.append(np.vstack([rows_i[keep], np.full((pad, rows_i.shape[1]), fill)]))
-    return tuple(out)
+    if pad == 0:  # the usual case with compact rows (one layer per obstacle count)
+        return tuple(rows_i[keep] for rows_i in rows)
+    return tuple(np.concatenate([rows_i[keep], np.full((pad, rows_i.shape[1]), fill)])
+                 for rows_i, fill in zip(rows, (0.0, 0.0, -1.0)))
 
 
 @dataclass(frozen=True)

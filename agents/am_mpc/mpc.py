@@ -83,7 +83,7 @@ class AlternatingMinimization:
         t0 = time.perf_counter()
         m, it = self.model, self.model.config.iteration
         local = localize(inst)
-        plan = m.repaired(local, guess)
+        plan = m.repaired(local, guess.v_c, guess.theta_dd)
         j0 = total_cost(m, local, plan)
         info = SolveInfo(ok=True, status="solved", costs=[j0])
         j_theta_prev = j_v_prev = j0
@@ -111,7 +111,7 @@ class AlternatingMinimization:
             assert rv.v_c is not None, "a solved layer has its controls"
             # Project the yaw rate onto |theta_d| <= kappa v of the *new* speeds (a no-op when
             # they already hold): the next angular layer's trust region is centred on this plan.
-            plan = m.repaired(local, m.rollout(local, rv.v_c, plan.theta_dd))
+            plan = m.repaired(local, rv.v_c, plan.theta_dd)
             j_v = total_cost(m, local, plan)
             info.iterations += 1
             info.costs += [j_theta, j_v]

@@ -79,6 +79,7 @@ class ParametricCondensed:
     """
 
     _P_const: tuple[sp.csr_matrix, sp.csr_matrix, np.ndarray]  # set by _P_blocks when P is constant
+    _split: tuple[np.ndarray, sp.csr_matrix, np.ndarray] | None  # set by _P_split when P is constant
 
     constant = False
     state_elimination = True
@@ -187,18 +188,14 @@ class ParametricCondensed:
     def at(self, data: QPData) -> DenseQP:
         """The condensed QP for ``data`` in DAQP's form (bounded variables first)."""
         m_s, M_s, GM, g = self._condense(data)
-        s, r, n = self.s, self.r, self.qp.n
-        P, P_s, P_r = self._P_blocks(data)
+        s, n = self.s, self.qp.n
         m = np.zeros(n)
         m[s] = m_s
-        # H = M'PM with M = [M_s; I] (rows s, r)
-        PM = np.asarray(P_s @ M_s) + P_r  # (n, n_y)
-        H = M_s.T @ PM[s] + PM[r]
-        H = 0.5 * (H + H.T)
-        v = P @ m + data.q
-        f = M_s.T @ v[s] + v[r]
+        H, f = self._objective(data, m, m_s, M_s)
         o = self.order
-        scale = np.max(np.abs(GM), axis=1)
+        # rows scaled to unit 2-norm (DAQP's rows are normalized): the row sums of squares by
+        # einsum cost 11 us on 503 x 53 against 38 us for the largest |entry| (profiled)
+        scale = np.sqrt(np.einsum("ij,ij->i", GM, GM))
         scale[scale == 0.0] = 1.0
         rows = GM[self._prim] if self._identity else GM[self._prim][:, o]
         A_out = (self._prim_sign / scale[self._prim])[:, None] * rows
@@ -212,6 +209,45 @@ class ParametricCondensed:
         if not self._identity:
             H, f = H[np.ix_(o, o)], f[o]
         return DenseQP(np.ascontiguousarray(H), f, np.ascontiguousarray(A_out), bu, bl, m, g[self.dropped])
+
+    def _objective(self, data: QPData, m: np.ndarray, m_s: np.ndarray, M_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``H = M'PM`` and ``f = M'(Pm + q)`` with ``M = [M_s; I]`` (rows s, r).
+
+        With a constant ``P`` that couples no state to an input (``P[s, r] = 0``: every AM layer
+        and joint QP) only the states with a cost enter: ``H = M_c' P_cc M_c + P_rr`` on the
+        rows ``c`` of ``M_s`` where ``P`` has entries (151 of 204 in the angular layer, 102 of
+        153 in the velocity layer), ``f = M_c' P_cc m_c + M_s' q_s + q_r``.
+        """
+        s, r = self.s, self.r
+        split = self._P_split(data)
+        if split is not None:
+            c, P_cc, P_rr = split
+            M_c = M_s[c]
+            H = M_c.T @ (P_cc @ M_c) + P_rr
+            f = M_c.T @ (P_cc @ m_s[c]) + M_s.T @ data.q[s] + data.q[r]
+        else:
+            P, P_s, P_r = self._P_blocks(data)
+            PM = np.asarray(P_s @ M_s) + P_r  # (n, n_y)
+            H = M_s.T @ PM[s] + PM[r]
+            v = P @ m + data.q
+            f = M_s.T @ v[s] + v[r]
+        return 0.5 * (H + H.T), f
+
+    def _P_split(self, data: QPData) -> tuple[np.ndarray, sp.csr_matrix, np.ndarray] | None:
+        """(c, P_cc, P_rr) of :meth:`_objective` when ``P`` is constant and ``P[s, r] = 0``
+        (computed once), else None."""
+        if not self.qp.P_constant:
+            return None
+        if not hasattr(self, "_split"):
+            P = self._P_blocks(data)[0]
+            P_ss = sp.csr_matrix(P[self.s][:, self.s])
+            P_ss.eliminate_zeros()  # the pattern keeps CVXPY's explicit zeros; P is constant
+            split = None
+            if sp.csr_matrix(P[self.s][:, self.r]).count_nonzero() == 0:
+                c = np.flatnonzero(np.diff(P_ss.indptr) > 0)
+                split = (c, sp.csr_matrix(P_ss[c][:, c]), P[self.r][:, self.r].toarray())
+            self._split = split
+        return self._split
 
     def _P_blocks(self, data: QPData) -> tuple[sp.csr_matrix, sp.csr_matrix, np.ndarray]:
         """``P``, its state columns ``P[:, s]`` (sparse) and input columns ``P[:, r]`` (dense);
