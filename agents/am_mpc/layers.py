@@ -412,13 +412,17 @@ class _Layer:
                     M[rs, cols] = use.chain.forced[k][:, use.delay :]
             for rs, pos0, offset, couplings in ints:
                 inc_m = np.zeros(N) if offset is None else p[offset].copy()
-                inc_M = np.zeros((N, n_y))
+                inc_M = None
                 for sign, coef, state in couplings:
                     c = sign * p[coef]
                     inc_m += c * m[state][:-1]
-                    inc_M += c[:, None] * M[state][:-1]
-                m[rs] = p[pos0][0] + np.concatenate([[0.0], np.cumsum(inc_m)])
-                M[rs.start + 1 : rs.stop] = np.cumsum(inc_M, axis=0)
+                    term = c[:, None] * M[state][:-1]
+                    inc_M = term if inc_M is None else inc_M + term
+                m[rs.start] = p[pos0][0]
+                np.cumsum(inc_m, out=m[rs.start + 1 : rs.stop])
+                m[rs.start + 1 : rs.stop] += p[pos0][0]
+                if inc_M is not None:  # (the position rows' M stay 0 without a coupling)
+                    np.cumsum(inc_M, axis=0, out=M[rs.start + 1 : rs.stop])
             return m, M
 
         return state_map

@@ -174,16 +174,18 @@ class AffineQPData:
         """The parameter vector ``p`` (n_params,) from ``values`` (keyed by parameter or by
         parameter id; a parameter missing there is read from its ``.value``)."""
         values = values or {}
-        parts = []
+        out = np.empty(self.n_params)
+        start = 0
         for p, size in zip(self.params, self.sizes):
             v = values[p.id] if p.id in values else (values[p] if p in values else p.value)
             if v is None:
                 raise ValueError(f"parameter {p.name()} has no value")
-            a = np.asarray(v, float).ravel()
+            a = np.asarray(v, float)
             if a.size != size:
                 raise ValueError(f"parameter {p.name()}: {a.size} values for shape {p.shape}")
-            parts.append(a)
-        return np.concatenate(parts) if parts else np.zeros(0)
+            out[start : start + size] = a.ravel()  # written in place: no list and concatenate
+            start += size
+        return out
 
     def slices(self) -> dict[int, slice]:
         """Where each parameter (by id) lies in ``p`` (flattened in C order, see :meth:`pack`)."""
