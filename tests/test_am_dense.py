@@ -118,3 +118,23 @@ def test_slack_blocks_beyond_the_horizon_is_a_config_error():
     with pytest.raises(ConfigError, match=r"slack_blocks: 30 blocks for a horizon of 20 steps; allowed 1..20"):
         load_am_config({"horizon": 20, "slack_structure": "per_block", "slack_blocks": 30})
     assert load_am_config({"horizon": 20, "slack_structure": "per_block", "slack_blocks": 3}).slack_block_lengths() == (7, 7, 6)
+
+
+@pytest.mark.parametrize("layer_cls", [AngularLayer, VelocityLayer, JointLayer])
+def test_the_costed_state_rows_give_the_same_condensed_qp_as_the_full_product(layer_cls):
+    """H and f from the state rows with a cost (P constant, no state-input coupling) equal
+    M'PM and M'(Pm + q) computed from the whole of P."""
+    model = model_for("dense", {"model": "first_order", "tau_s": 0.5, "dead_time_s": 0.2}, "per_family")
+    layer = layer_cls(model, 1)
+    inst = localize(following_instance(model, gap_m=25.0, v0=15.0, leader_speed=10.0))
+    assert layer.solve(inst, model.lane_following_plan(inst), *LAYER_ARGS[layer_cls]).ok
+    qp = layer.solver
+    condensed = qp.backends[0].condensed
+    data = qp.data.at(qp.pack(layer._values))
+    split = condensed.at(data)
+    c, _, _ = condensed._split
+    assert 0 < len(c) < len(condensed.s)  # some states carry no cost: fewer rows than states
+    condensed._split = None  # the general path
+    full = condensed.at(data)
+    np.testing.assert_allclose(split.H, full.H, rtol=1e-12, atol=1e-12 * np.abs(full.H).max())
+    np.testing.assert_allclose(split.f, full.f, rtol=1e-12, atol=1e-12 * np.abs(full.f).max())
