@@ -288,6 +288,25 @@ def test_a_stop_while_the_report_is_written_says_that_every_episode_is_saved(tmp
     assert (out / "report.md").exists() and len(_rows(out)) == 3
 
 
+def test_a_ctrl_c_while_the_workers_start_prints_no_worker_traceback(tmp_path: Path) -> None:
+    """A Ctrl-C reaches the whole group, also a worker still importing (seconds after it is
+    spawned, before its initializer ignores SIGINT): it died with a KeyboardInterrupt
+    traceback in the terminal. Workers now start with SIGINT blocked (``sigint_blocked``)."""
+    out = tmp_path / "run"
+    proc = _start(_args(tmp_path, out, "--workers", "2"))
+    end = time.monotonic() + 120
+    while not subprocess.run(["pgrep", "-P", str(proc.pid), "-f", "spawn_main"], capture_output=True,
+                             check=False).stdout.split():
+        assert proc.poll() is None and time.monotonic() < end, proc.communicate()
+        time.sleep(0.02)
+    time.sleep(0.3)  # the worker is importing now (its initializer runs after ~1-2 s)
+    took, err = _signal_and_time(proc, signal.SIGINT)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+    assert took < 5.0
+    assert not _wait_group_gone(proc.pid, 10.0)
+
+
 def test_kill_9_of_the_main_process_leaves_no_worker(tmp_path: Path) -> None:
     """Case 3: workers (and the resource tracker) end within 10 s of kill -9 of their parent."""
     out = tmp_path / "run"

@@ -20,6 +20,13 @@
   parent is gone - also after ``kill -9`` of the parent, which no signal handler sees. The
   check is ``os.getppid()``: an orphan is re-parented (to PID 1 or a subreaper), so its parent
   PID changes.
+* :func:`sigint_blocked`: the main thread's SIGINT blocked while it starts worker processes.
+  A child inherits the signal mask across ``fork`` and ``exec``, so a Ctrl-C in the seconds a
+  spawned worker takes to import before :func:`worker_init` runs stays pending in it, and
+  :func:`worker_init`'s ``SIG_IGN`` discards it; without this the worker died with a
+  ``KeyboardInterrupt`` traceback printed half-way into the terminal. The parent loses
+  nothing: a process-directed signal goes to one of its threads that does not block it, and
+  Python runs the handler in the main thread as always.
 """
 
 from __future__ import annotations
@@ -190,9 +197,31 @@ def watch_parent(parent_pid: int, poll_s: float = PARENT_POLL_S) -> threading.Th
     return thread
 
 
+@contextmanager
+def sigint_blocked() -> Iterator[None]:
+    """SIGINT blocked in the calling thread within the block (where ``pthread_sigmask``
+    exists; elsewhere nothing changes): processes started in it begin with SIGINT blocked."""
+    mask = getattr(signal, "pthread_sigmask", None)
+    if mask is None:
+        yield
+        return
+    previous = mask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        if signal.SIGINT not in previous:
+            mask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
 def worker_init(parent_pid: int) -> None:
-    """Initializer of a process-pool worker: ignore Ctrl-C, die with the parent, one thread."""
+    """Initializer of a process-pool worker: ignore Ctrl-C, die with the parent, one thread.
+
+    SIGINT is ignored first and unblocked after (a worker starts with it blocked, see
+    :func:`sigint_blocked`): a Ctrl-C that came while the worker was starting is discarded.
+    """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     watch_parent(parent_pid)
     single_threaded()
 

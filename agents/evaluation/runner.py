@@ -35,7 +35,14 @@ from agents.base import (
 )
 from agents.evaluation import sweep
 from agents.evaluation.experiment import AgentSpec, Experiment
-from agents.evaluation.interrupts import Interrupted, held_back, interrupted_by, single_threaded, worker_init
+from agents.evaluation.interrupts import (
+    Interrupted,
+    held_back,
+    interrupted_by,
+    sigint_blocked,
+    single_threaded,
+    worker_init,
+)
 from av_mpc_env.config import deep_merge
 from av_mpc_env.registry import ScenarioEntry, ensure_registered
 
@@ -409,7 +416,8 @@ def _fill(pool, pending: Iterator[EpisodeTask], futures: dict, in_flight: int,
         if task is None:
             break
         try:
-            fut = pool.submit(run_episode, task)
+            with sigint_blocked():  # submit starts the workers: they begin deaf to Ctrl-C
+                fut = pool.submit(run_episode, task)
         except BrokenProcessPool:
             return itertools.chain([task], pending), True
         futures[fut] = task, pool
