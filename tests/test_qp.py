@@ -157,7 +157,9 @@ def test_non_finite_parameters_are_a_failed_solve_not_an_exception(chain):
     assert qp.solve().ok  # the next finite instance solves
 
 
-def test_infeasible_hard_constraints_fail_on_every_backend():
+@pytest.mark.parametrize("chain", ["clarabel", "piqp", "dense", "dense+clarabel"])
+def test_infeasible_hard_constraints_fail_on_every_backend(chain: str):
+    needs(chain)  # per chain: without the solvers extra (piqp) the others still run
     N = 6
     x0 = cp.Parameter(name="x0")
     x = cp.Variable(N + 1)
@@ -166,11 +168,9 @@ def test_infeasible_hard_constraints_fail_on_every_backend():
         cp.Minimize(cp.sum_squares(u) + cp.sum_squares(x)),
         [x[0] == x0, x[1:] == x[:-1] + 0.1 * u, cp.abs(u) <= 1.0, x[1:] <= 0.0],
     )
-    for chain in (("clarabel",), ("piqp",), ("dense",), ("dense", "clarabel")):
-        needs("+".join(chain))
-        qp = ParametricQP(prob, [x0], {"u": u}, chain, states=[x])
-        sol = qp.solve({x0: 5.0})  # x can fall by at most 0.1 per step: x[1:] <= 0 infeasible
-        assert not sol.ok and sol.values == {} and qp.stats.failures == 1
+    qp = ParametricQP(prob, [x0], {"u": u}, parse_chain(chain), states=[x])
+    sol = qp.solve({x0: 5.0})  # x can fall by at most 0.1 per step: x[1:] <= 0 infeasible
+    assert not sol.ok and sol.values == {} and qp.stats.failures == 1
 
 
 def test_bad_inputs_are_clear_errors():

@@ -1,6 +1,6 @@
 """``av-mpc``: evaluate agents on scenarios, train RL baselines, rebuild reports.
 
-    av-mpc evaluate                        # default experiment: the paper cut-in, 4 controllers
+    av-mpc evaluate                        # default: the paper's cut-in, its 4 controllers and its infeasible case
     av-mpc evaluate --scenario lane-change --agent am-mpc --agent am-mpc-no-actuator --episodes 50
     av-mpc train --algo ppo --scenario cut-in --steps 200000
     av-mpc report results/<run>
