@@ -28,6 +28,7 @@ import scipy.sparse as sp
 from agents.qp.condense import INF, Condensed
 from agents.qp.data import AffineQPData, QPData
 from agents.qp.parametric import ParametricCondensed, StateMapFactory
+from agents.qp.presolve import RowPresolve
 
 #: Backend names accepted by :func:`make_backend`.
 BACKENDS = ("clarabel", "piqp", "dense")
@@ -226,10 +227,11 @@ DAQP_SETTINGS = {"primal_tol": 1e-9}
 
 
 class DenseBackend:
-    """The condensed QP (:class:`agents.qp.condense.Condensed`) solved by a persistent DAQP
-    workspace: warm-started from the previous active set while H and the rows are constant (the
-    speed-shaping MPC), cold (empty active set) when they change per solve (the AM layers and
-    the joint SCP). Measured on the AM layer QPs of `am-mpc` with ``per_family`` slacks
+    """The condensed QP (:class:`agents.qp.condense.Condensed`) solved by DAQP: a persistent
+    workspace warm-started from the previous active set while H and the rows are constant (the
+    speed-shaping MPC); when they change per solve (the AM layers and the joint SCP) a one-shot
+    solve from an empty active set, without the rows the variables' bounds make redundant
+    (:mod:`agents.qp.presolve`). Measured on the AM layer QPs of `am-mpc` with ``per_family`` slacks
     (singular H in the slack columns), each against a fresh Clarabel solve of the same data:
     along a stop-line episode (seed 0, 400 steps) cold start took half the DAQP iterations
     (26196 for 2641 QPs against 51269 for 2678 warm) with as few answers above Clarabel's
@@ -276,6 +278,7 @@ class DenseBackend:
         #: relative cost on 8 of 306 recorded instances, with 1e-9 on none, at the same speed.
         self.settings = {**DAQP_SETTINGS, **(settings or {})}
         self._model: Any = None  # a daqp.Model (untyped), built by _setup
+        self._presolve = RowPresolve()  # the rows a solve can leave out (parametric structure)
         self._shape: tuple[int, int] | None = None
 
     def _setup(self, dense) -> None:
@@ -297,20 +300,17 @@ class DenseBackend:
         native = 0.0
         try:
             dense = c.at(data)
-            t_lib = time.perf_counter()
-            if self._model is None:
-                self._setup(dense)
-            assert self._model is not None
             if c.constant:  # warm start: the active set of the last solve is kept
+                t_lib = time.perf_counter()
+                if self._model is None:
+                    self._setup(dense)
+                assert self._model is not None
                 flag = self._model.update(f=dense.f, bupper=dense.bu, blower=dense.bl)
-            else:  # new H and rows: start from an empty active set (see the class docstring)
-                # no general rows (only simple bounds): DAQP's update cannot take an empty A
-                rows = dense.A if dense.A.shape[0] else None
-                flag = self._model.update(H=dense.H, f=dense.f, A=rows, bupper=dense.bu, blower=dense.bl,
-                                          sense=self._cold)
-            if flag < 0:
-                raise RuntimeError(f"daqp update exit flag {flag} (bounds cross: infeasible)")
-            y, _, flag, info = self._model.solve()
+                if flag < 0:
+                    raise RuntimeError(f"daqp update exit flag {flag} (bounds cross: infeasible)")
+                y, _, flag, info = self._model.solve()
+            else:  # new H and rows: a fresh solve from an empty active set (class docstring)
+                y, flag, info, t_lib = self._solve_cold(dense)
             native = time.perf_counter() - t_lib  # (set-up,) update and solve
             iters = int(info.get("iterations", 0))
             if flag != 1:
@@ -331,6 +331,22 @@ class DenseBackend:
             return BackendResult(None, False, f"daqp solution violates the QP by {viol:.1e}", iters, dt,
                                  native_time_s=native)
         return BackendResult(z, True, "optimal", iters, dt, native_time_s=native)
+
+    def _solve_cold(self, dense) -> tuple[Any, int, dict, float]:
+        """DAQP's one-shot solve of ``dense`` without the rows its bounds make redundant
+        (:class:`agents.qp.presolve.RowPresolve`); returns (y, exit flag, info, start time of
+        the library call). With H and the rows new every solve a persistent workspace saves
+        nothing (its update re-factors; measured no faster than the one-shot call), and the
+        number of rows kept changes from solve to solve."""
+        keep = self._presolve.needed(dense)
+        nb = len(dense.bu) - dense.A.shape[0]
+        A = np.ascontiguousarray(dense.A[keep])
+        bu = np.concatenate([dense.bu[:nb], dense.bu[nb:][keep]])
+        bl = np.concatenate([dense.bl[:nb], dense.bl[nb:][keep]])
+        t_lib = time.perf_counter()
+        y, _, flag, info = self._daqp.solve(dense.H, dense.f, A, bu, bl, np.zeros(len(bu), dtype=np.int32),
+                                            **self.settings)
+        return y, flag, info, t_lib
 
     def _reset(self) -> None:
         """After a failure the next solve starts from an empty active set (no stale warm start)."""
