@@ -7,8 +7,10 @@
 * :class:`PiqpBackend`: persistent ``piqp.SparseSolver`` (``update`` of the changing data).
 * :class:`DenseBackend`: the QP *condensed*: the equality rows are eliminated (the states, if
   named, else a null-space basis), the remaining variables (inputs and slacks) go to DAQP, a
-  dense active-set solver, whose workspace persists so every solve starts from the previous
-  active set (warm start). See :mod:`agents.qp.condense`.
+  dense active-set solver: with constant matrices its workspace persists so every solve starts
+  from the previous active set (warm start); with matrices that change per solve each solve is
+  a one-shot cold solve without the redundant rows. See :mod:`agents.qp.condense` and
+  :mod:`agents.qp.presolve`.
 
 Every backend returns ``z`` in the variable order of the conic program (:mod:`agents.qp.data`),
 its own time (data handling, condensing, checks, and the solver) [s], and the part of it inside
