@@ -31,7 +31,7 @@ class RowPresolve:
     comparisons (~20 us at 53 x 300)."""
 
     def __init__(self) -> None:
-        self._key: bytes | None = None
+        self._key: tuple[int, bytes, bytes] | None = None
 
     def _box(self, bu: np.ndarray, bl: np.ndarray, n: int) -> None:
         nb = len(bu)
@@ -56,7 +56,7 @@ class RowPresolve:
         if n_rows == 0:
             return np.arange(0)
         nb = len(dense.bu) - n_rows
-        key = dense.bu[:nb].tobytes() + dense.bl[:nb].tobytes() + bytes([n % 256])
+        key = (n, dense.bu[:nb].tobytes(), dense.bl[:nb].tobytes())
         if key != self._key:
             self._box(dense.bu[:nb], dense.bl[:nb], n)
             self._key = key
