@@ -223,3 +223,41 @@ def test_parametric_condensing_orders_bounded_variables_first(speed_limit):
         assert sol.ok and sol.backend == "dense"
         assert sol.objective == pytest.approx(prob.value, rel=1e-6, abs=1e-6)
         assert np.allclose(sol.values["u"], u.value, atol=1e-4) and np.allclose(sol.values["free"], free.value, atol=1e-4)
+
+
+def test_parametric_condensing_computes_only_the_rows_it_needs():
+    """A solve computes the condensed coefficients of each general row's primary row only: a
+    partner that is its exact negative (``-e <= b`` of CVXPY's ``e <= b``) reuses its row and
+    2-norm, a partner scaled by another factor is computed. With each kind active at the
+    optimum, the dense solution is CVXPY's."""
+    needs("dense")
+    N = 8
+    v0, gain = cp.Parameter(name="v0"), cp.Parameter(N, name="gain")
+    v_lo, v_ref = cp.Parameter(name="v_lo"), cp.Parameter(name="v_ref")
+    u = cp.Variable(N, name="u")
+    v = cp.Variable(N + 1, name="v")
+    cons = [
+        v[0] == v0,
+        v[1:] == 0.95 * v[:-1] + cp.multiply(gain, u),
+        u >= -3.0,
+        u <= 2.0,
+        v[2:] - v[1:-1] <= 0.4,  # an exact pair: |v[k+1] - v[k]| <= 0.4
+        -(v[2:] - v[1:-1]) <= 0.4,
+        v[1:] <= 9.5,  # and a pair scaled by 2: v_lo <= v <= 9.5
+        -2.0 * v[1:] <= -2.0 * v_lo,
+    ]
+    prob = cp.Problem(cp.Minimize(cp.sum_squares(v[1:] - v_ref) + 0.1 * cp.sum_squares(cp.diff(u))), cons)
+    qp = ParametricQP(prob, [v0, gain, v_lo, v_ref], {"u": u, "v": v}, ("dense",), states=[v])
+    condensed = qp.backends[0].condensed
+    computed, general = condensed.G_s_rows.M.shape[0], condensed.n_out - condensed.n_bounds
+    assert computed == general + N  # one row per general row, and the scaled pair's partners
+    rng = np.random.default_rng(3)
+    for ref in (14.0, 5.0):  # the upper bound and the rate rows bind, then the scaled lower bound
+        v0.value, gain.value, v_lo.value, v_ref.value = 9.0, rng.uniform(0.3, 0.4, N), 8.0, ref
+        sol = qp.solve()
+        prob.solve(solver=cp.CLARABEL)
+        assert sol.ok and sol.backend == "dense"
+        assert sol.objective == pytest.approx(prob.value, rel=1e-6, abs=1e-6)
+        assert np.allclose(sol.values["v"], v.value, atol=1e-4)
+        bound = v.value[1:].max() - 9.5 if ref > 9.5 else v.value[1:].min() - 8.0
+        assert abs(bound) < 1e-4  # the bound of that kind of pair is active

@@ -108,7 +108,7 @@ class ParametricCondensed:
     def _checked(self, state_map: StateMap, points: list[QPData]) -> StateMap | None:
         """``state_map`` if it equals the LU elimination at ``points`` (rel. 1e-9), else None."""
         for data in points:
-            m_lu, M_lu, _, _ = self._condense(data, lu_only=True)
+            m_lu, M_lu = self._eliminate(data, lu_only=True)
             m_s, M_s = state_map(data.p)
             scale = max(1.0, float(np.max(np.abs(M_lu), initial=0.0)), float(np.max(np.abs(m_lu), initial=0.0)))
             if M_s.shape != M_lu.shape or not (
@@ -119,21 +119,23 @@ class ParametricCondensed:
         return state_map
 
     # -- per solve: the elimination -------------------------------------------------------
-    def _condense(self, data: QPData, lu_only: bool = False):
-        """(m_s, M_s, G M, g) at ``data``: ``z_s = m_s + M_s y``; rows ``G M y <= g``. The
-        elimination by the state map if there is one (and not ``lu_only``), else the LU."""
+    def _eliminate(self, data: QPData, lu_only: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """(m_s, M_s) at ``data``: ``z_s = m_s + M_s y``, by the state map if there is one (and
+        not ``lu_only``), else by the LU of the state block."""
         ne = self.qp.n_eq
         A = data.A_data
         if self.state_map is not None and not lu_only:
-            m_s, M_s = self.state_map(data.p)
-        else:
-            lu = scipy.sparse.linalg.splu(self.E_s.at(A))
-            M_s = -lu.solve(self.E_r.dense(A))
-            m_s = lu.solve(data.b[:ne])
+            return self.state_map(data.p)
+        lu = scipy.sparse.linalg.splu(self.E_s.at(A))
+        return lu.solve(data.b[:ne]), -lu.solve(self.E_r.dense(A))
+
+    def _condense(self, data: QPData, lu_only: bool = False):
+        """(m_s, M_s, G M, g) at ``data`` with every inequality row: rows ``G M y <= g``."""
+        m_s, M_s = self._eliminate(data, lu_only)
+        A = data.A_data
         G_s = self.G_s.at(A)
         GM = np.asarray(G_s @ M_s) + self.G_r.dense(A)
-        g = data.b[ne:] - G_s @ m_s
-        return m_s, M_s, GM, g
+        return m_s, M_s, GM, data.b[self.qp.n_eq :] - G_s @ m_s
 
     # -- once: the structure --------------------------------------------------------------
     def _classify(self, GM_a: np.ndarray, GM_b: np.ndarray) -> None:
@@ -184,30 +186,60 @@ class ParametricCondensed:
         self._bl_out = np.array([k for k, _, _ in self._bl], dtype=np.int64)
         self._bl_row = np.array([i for _, i, _ in self._bl], dtype=np.int64)
         self._bl_scale = np.array([c for _, _, c in self._bl])
+        self._rows_per_solve(pairs)
+
+    def _rows_per_solve(self, pairs: list[tuple[int | None, int | None]]) -> None:
+        """The inequality rows whose condensed coefficients a solve computes: the primary row
+        of each general row and the partner rows that are not its exact negative. The bound
+        rows need only their right-hand side, and a partner that is the primary's negative
+        for every parameter (CVXPY's ``e <= b``, ``-e <= b``; checked exactly on the
+        parameter map) has its row and 2-norm: 300 of the angular layer's 503 rows, 250 of
+        the velocity layer's 403."""
+        exact = _exact_negatives(self.qp, [(iu, il) for iu, il in pairs if iu is not None and il is not None])
+        extra: list[int] = []
+        scale_of: dict[int, int] = {}  # inequality row -> its 2-norm's index among the computed rows
+        for k, (iu, il) in enumerate(pairs):
+            prim, partner = (iu, il) if iu is not None else (il, None)
+            assert prim is not None, "every pair has a row"
+            scale_of[prim] = k
+            if partner is not None:
+                if (prim, partner) in exact:
+                    scale_of[partner] = k
+                else:
+                    scale_of[partner] = len(pairs) + len(extra)
+                    extra.append(partner)
+        rows = np.concatenate([self._prim, np.array(extra, dtype=np.int64)])
+        self.G_s_rows = _Block(self.qp, self.qp.n_eq + rows, self.s)
+        self.G_r_rows = _Block(self.qp, self.qp.n_eq + rows, self.r)
+        self._gu_scale = np.array([scale_of[int(i)] for i in self._gu_row], dtype=np.int64)
+        self._gl_scale = np.array([scale_of[int(i)] for i in self._gl_row], dtype=np.int64)
 
     def at(self, data: QPData) -> DenseQP:
         """The condensed QP for ``data`` in DAQP's form (bounded variables first)."""
-        m_s, M_s, GM, g = self._condense(data)
-        s, n = self.s, self.qp.n
+        m_s, M_s = self._eliminate(data)
+        s, n, ne = self.s, self.qp.n, self.qp.n_eq
+        A = data.A_data
         m = np.zeros(n)
         m[s] = m_s
         H, f = self._objective(data, m, m_s, M_s)
-        o = self.order
+        g = data.b[ne:] - self.G_s.at(A) @ m_s  # every row's right-hand side (bounds, dropped rows)
+        GM = np.asarray(self.G_s_rows.at(A) @ M_s) + self.G_r_rows.dense(A)  # _rows_per_solve
         # rows scaled to unit 2-norm (DAQP's rows are normalized): the row sums of squares by
         # einsum cost 11 us on 503 x 53 against 38 us for the largest |entry| (profiled)
         scale = np.sqrt(np.einsum("ij,ij->i", GM, GM))
         scale[scale == 0.0] = 1.0
-        rows = GM[self._prim] if self._identity else GM[self._prim][:, o]
-        A_out = (self._prim_sign / scale[self._prim])[:, None] * rows
+        n_prim = len(self._prim)
+        rows = GM[:n_prim] if self._identity else GM[:n_prim][:, self.order]
+        A_out = (self._prim_sign / scale[:n_prim])[:, None] * rows
         bu = np.full(self.n_out, INF)
         bl = np.full(self.n_out, -INF)
         bu[self._bu_out] = g[self._bu_row] * self._bu_scale
         bl[self._bl_out] = g[self._bl_row] * self._bl_scale
-        bu[self._gu_out] = g[self._gu_row] / scale[self._gu_row]
-        bl[self._gl_out] = -g[self._gl_row] / scale[self._gl_row]
+        bu[self._gu_out] = g[self._gu_row] / scale[self._gu_scale]
+        bl[self._gl_out] = -g[self._gl_row] / scale[self._gl_scale]
         self._M_s = M_s
         if not self._identity:
-            H, f = H[np.ix_(o, o)], f[o]
+            H, f = H[np.ix_(self.order, self.order)], f[self.order]
         return DenseQP(np.ascontiguousarray(H), f, np.ascontiguousarray(A_out), bu, bl, m, g[self.dropped])
 
     def _objective(self, data: QPData, m: np.ndarray, m_s: np.ndarray, M_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -291,4 +323,29 @@ def _pairs(GM_a: np.ndarray, GM_b: np.ndarray, rows: list[int]) -> list[tuple[in
         ups, los = g["u"], g["l"]
         for k in range(max(len(ups), len(los))):
             out.append((ups[k] if k < len(ups) else None, los[k] if k < len(los) else None))
+    return out
+
+
+def _exact_negatives(qp: AffineQPData, pairs: list[tuple[int, int]]) -> set[tuple[int, int]]:
+    """The (upper, lower) inequality-row pairs whose rows of ``A`` are negatives of each other
+    for every parameter vector: the same columns, and the constant part and the parameter
+    map of every entry negated (exact comparisons on the affine map, no sampling)."""
+    if not pairs:
+        return set()
+    pos = qp.A_pattern.copy()
+    pos.data = np.arange(1, pos.nnz + 1, dtype=float)  # positions + 1: never an explicit zero
+    by_row = sp.csr_matrix(pos)
+    by_row.sort_indices()
+    GA = sp.csr_matrix(qp.GA)
+
+    def entries(i: int) -> tuple[np.ndarray, np.ndarray]:
+        k = qp.n_eq + i
+        lo, hi = by_row.indptr[k], by_row.indptr[k + 1]
+        return by_row.indices[lo:hi], by_row.data[lo:hi].astype(np.int64) - 1
+
+    out = set()
+    for iu, il in pairs:
+        (cu, pu), (cl, pl) = entries(iu), entries(il)
+        if np.array_equal(cu, cl) and np.array_equal(qp.A0[pl], -qp.A0[pu]) and (GA[pl] + GA[pu]).count_nonzero() == 0:
+            out.add((iu, il))
     return out
