@@ -30,6 +30,7 @@ import scipy.sparse as sp
 from agents.qp.condense import INF, Condensed
 from agents.qp.data import AffineQPData, QPData
 from agents.qp.parametric import ParametricCondensed, StateMapFactory
+from agents.qp.penalty import FixedSlacks
 from agents.qp.presolve import RowPresolve
 
 #: Backend names accepted by :func:`make_backend`.
@@ -233,7 +234,8 @@ class DenseBackend:
     workspace warm-started from the previous active set while H and the rows are constant (the
     speed-shaping MPC); when they change per solve (the AM layers and the joint SCP) a one-shot
     solve from an empty active set, without the rows the variables' bounds make redundant
-    (:mod:`agents.qp.presolve`). Measured on the AM layer QPs of `am-mpc` with ``per_family`` slacks
+    (:mod:`agents.qp.presolve`), and where the penalty slacks are many (``per_step``, ``per_block``)
+    first with them fixed at 0 (:mod:`agents.qp.penalty`, exact: checked per solve). Measured on the AM layer QPs of `am-mpc` with ``per_family`` slacks
     (singular H in the slack columns), each against a fresh Clarabel solve of the same data:
     along a stop-line episode (seed 0, 400 steps) cold start took half the DAQP iterations
     (26196 for 2641 QPs against 51269 for 2678 warm) with as few answers above Clarabel's
@@ -281,6 +283,11 @@ class DenseBackend:
         self.settings = {**DAQP_SETTINGS, **(settings or {})}
         self._model: Any = None  # a daqp.Model (untyped), built by _setup
         self._presolve = RowPresolve()  # the rows a solve can leave out (parametric structure)
+        self._presolve_fixed = RowPresolve()  # ... of the QP with its penalty slacks fixed at 0
+        #: parametric QPs: try the QP with its penalty slacks fixed at 0 first (agents.qp.penalty)
+        self.fix_slacks = True
+        self.slacks_fixed = 0  # solves answered with the penalty slacks fixed at 0
+        self._slacks_were_needed = False  # the last full solve had a penalty slack above 0
         self._shape: tuple[int, int] | None = None
 
     def _setup(self, dense) -> None:
@@ -311,9 +318,9 @@ class DenseBackend:
                 if flag < 0:
                     raise RuntimeError(f"daqp update exit flag {flag} (bounds cross: infeasible)")
                 y, _, flag, info = self._model.solve()
+                native = time.perf_counter() - t_lib  # (set-up,) update and solve
             else:  # new H and rows: a fresh solve from an empty active set (class docstring)
-                y, flag, info, t_lib = self._solve_cold(dense)
-            native = time.perf_counter() - t_lib  # (set-up,) update and solve
+                y, flag, info, native = self._solve_cold(dense)
             iters = int(info.get("iterations", 0))
             if flag != 1:
                 raise RuntimeError(f"daqp exit flag {flag}")
@@ -336,11 +343,37 @@ class DenseBackend:
 
     def _solve_cold(self, dense) -> tuple[Any, int, dict, float]:
         """DAQP's one-shot solve of ``dense`` without the rows its bounds make redundant
-        (:class:`agents.qp.presolve.RowPresolve`); returns (y, exit flag, info, start time of
-        the library call). With H and the rows new every solve a persistent workspace saves
-        nothing (its update re-factors; measured no faster than the one-shot call), and the
-        number of rows kept changes from solve to solve."""
-        keep = self._presolve.needed(dense)
+        (:class:`agents.qp.presolve.RowPresolve`), first with its penalty slacks fixed at 0
+        (:mod:`agents.qp.penalty`: the full QP only when that answer is not its optimum);
+        returns (y, exit flag, info, seconds inside DAQP). With H and the rows new every
+        solve a persistent workspace saves nothing (its update re-factors; measured no faster
+        than the one-shot call), and the number of rows kept changes per solve."""
+        iterations, native = 0, 0.0
+        fixed = FixedSlacks.of(dense) if self.fix_slacks and not self._slacks_were_needed else None
+        if fixed is not None:
+            y, flag, info, keep, native = self._one_shot(fixed.reduced, self._presolve_fixed)
+            iterations = int(info.get("iterations", 0))
+            if flag == 1:
+                lam_rows = np.zeros(dense.A.shape[0])
+                lam_rows[keep] = np.asarray(info["lam"])[len(fixed.kept):]
+                if fixed.optimal(dense, lam_rows):
+                    self.slacks_fixed += 1
+                    return fixed.expand(np.asarray(y, float)), flag, info, native
+        y, flag, info, _, t_full = self._one_shot(dense, self._presolve)
+        info = {**info, "iterations": int(info.get("iterations", 0)) + iterations}
+        # Slacks that were needed tend to be needed in the next solve too (the same conflict):
+        # then the full QP comes first, until an answer has every penalty slack at 0 again.
+        # Only the order of the attempts depends on it, never the answer.
+        candidates = fixed if fixed is not None else FixedSlacks.of(dense) if self.fix_slacks else None
+        self._slacks_were_needed = bool(
+            flag == 1 and candidates is not None and np.any(np.asarray(y)[candidates.columns] > 1e-12)
+        )
+        return y, flag, info, native + t_full
+
+    def _one_shot(self, dense, presolve: RowPresolve) -> tuple[Any, int, dict, np.ndarray, float]:
+        """DAQP's one-shot solve of ``dense`` without the rows ``presolve`` finds redundant;
+        returns (y, exit flag, info, the indices of the general rows it kept, seconds in DAQP)."""
+        keep = presolve.needed(dense)
         nb = len(dense.bu) - dense.A.shape[0]
         A = np.ascontiguousarray(dense.A[keep])
         bu = np.concatenate([dense.bu[:nb], dense.bu[nb:][keep]])
@@ -348,7 +381,7 @@ class DenseBackend:
         t_lib = time.perf_counter()
         y, _, flag, info = self._daqp.solve(dense.H, dense.f, A, bu, bl, np.zeros(len(bu), dtype=np.int32),
                                             **self.settings)
-        return y, flag, info, t_lib
+        return y, flag, info, keep, time.perf_counter() - t_lib
 
     def _reset(self) -> None:
         """After a failure the next solve starts from an empty active set (no stale warm start)."""
