@@ -358,3 +358,48 @@ def test_kill_9_of_the_driver_leaves_no_ray_process(tmp_path: Path) -> None:
         assert not _alive(ray_processes), f"alive 10 s after kill -9: {sorted(_alive(ray_processes))}"
     finally:
         _kill(ray_processes)
+
+
+# ---------------------------------------------------------------------------- a stop while Ray starts
+SIGNAL_WHILE_RAY_STARTS = """
+import os, signal, sys, time
+from agents.evaluation.interrupts import Interrupted, stop_on_signals
+from agents.evaluation.ray_executor import RayOptions, connect
+
+class RayStarting:  # its init takes the SIGTERM handler, as Ray's does; then a Ctrl-C comes
+    @staticmethod
+    def is_initialized():
+        return False
+
+    @staticmethod
+    def init(**kwargs):
+        signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(signum))
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(60)
+
+try:
+    with stop_on_signals():
+        connect(RayStarting, RayOptions(), 1, {})
+except Interrupted:
+    print("first", flush=True)
+    time.sleep(60)  # a slow clean-up (Ray's shutdown at exit): only the second signal ends it
+"""
+
+
+def test_a_second_signal_after_a_stop_while_ray_starts_exits_at_once(tmp_path: Path) -> None:
+    """The handlers saved around ``ray.init`` were put back over the immediate exit that the
+    first Ctrl-C had installed: a second Ctrl-C raised a KeyboardInterrupt in the clean-up, a
+    second SIGTERM killed the process (status 143, not 130)."""
+    env = dict(os.environ, PYTHONPATH=str(REPO), RAY_USAGE_STATS_ENABLED="0")
+    env.pop("RAY_ADDRESS", None)
+    proc = subprocess.Popen([sys.executable, "-c", SIGNAL_WHILE_RAY_STARTS], env=env, cwd=tmp_path,
+                            start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout is not None and proc.stdout.readline().strip() == "first"
+        os.kill(proc.pid, signal.SIGTERM)
+        start = time.monotonic()
+        _, err = proc.communicate(timeout=30)
+        assert time.monotonic() - start < 5
+        assert proc.returncode == 130 and "second interrupt" in err, err
+    finally:
+        _kill(_descendants(proc.pid) | {proc.pid})

@@ -285,16 +285,25 @@ def ray_episode(task: EpisodeTask, models: ModelFiles | None, *blobs: bytes) -> 
 # ---------------------------------------------------------------------------- connecting
 @contextmanager
 def _keep_signal_handlers() -> Iterator[None]:
-    """``ray.init`` replaces the SIGTERM handler; keep the caller's (e.g. the CLI's clean stop)."""
+    """``ray.init`` replaces the SIGTERM handler; keep the caller's (e.g. the CLI's clean stop).
+
+    Not after an interrupt (a Ctrl-C while Ray starts): the caller's handler ran then and put
+    in the handlers it wants from there on - :func:`~agents.evaluation.interrupts.stop_on_signals`
+    its immediate exit on a second signal, which the saved handlers would undo.
+    """
     if threading.current_thread() is not threading.main_thread():
         yield
         return
     saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    interrupted = False
     try:
         yield
+    except KeyboardInterrupt:
+        interrupted = True
+        raise
     finally:
         for s, handler in saved.items():
-            if handler is not None:
+            if handler is not None and not interrupted:
                 signal.signal(s, handler)
 
 
