@@ -18,6 +18,7 @@ import sys
 import threading
 import time
 from pathlib import Path
+from typing import ClassVar
 
 import pytest
 
@@ -361,6 +362,44 @@ def test_kill_9_of_the_driver_leaves_no_ray_process(tmp_path: Path) -> None:
 
 
 # ---------------------------------------------------------------------------- a stop while Ray starts
+class _RayInitStopped:
+    """A stand-in for ``ray`` whose ``init`` starts a process, as Ray's starts its GCS server,
+    raylet and agents, and is then stopped by a Ctrl-C."""
+
+    started: ClassVar[list[subprocess.Popen]] = []
+
+    @staticmethod
+    def is_initialized() -> bool:
+        return False
+
+    @classmethod
+    def init(cls, **kwargs) -> None:
+        from agents.evaluation import ray_guard
+
+        cls.started.append(subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"],
+                                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        time.sleep(4 * ray_guard.POLL_S)  # the guard has recorded it
+        raise KeyboardInterrupt
+
+
+def test_a_stop_while_the_private_ray_starts_leaves_none_of_its_processes(monkeypatch) -> None:
+    """A Ctrl-C during ``ray.init`` left Ray's dashboard and runtime-env agents running for good
+    (the guard was told to end without killing anything)."""
+    from agents.evaluation import ray_executor
+
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    monkeypatch.setenv("RAY_USAGE_STATS_ENABLED", "0")
+    monkeypatch.setattr(_RayInitStopped, "started", [])
+    with pytest.raises(KeyboardInterrupt):
+        ray_executor.connect(_RayInitStopped, ray_executor.RayOptions(), 1, {})
+    (proc,) = _RayInitStopped.started
+    try:
+        assert proc.wait(timeout=5) == -signal.SIGTERM
+    finally:
+        proc.kill()
+        proc.wait()
+
+
 SIGNAL_WHILE_RAY_STARTS = """
 import os, signal, sys, time
 from agents.evaluation.interrupts import Interrupted, stop_on_signals

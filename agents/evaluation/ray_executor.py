@@ -329,6 +329,18 @@ class _OrphanGuard:
         except (OSError, subprocess.TimeoutExpired):
             self._proc.kill()
 
+    def abort(self) -> None:
+        """Ray failed to start (an error, a Ctrl-C during ``ray.init``): close the pipe, so the
+        guard kills now what the start left running - ``ray.init`` may have started the GCS
+        server, the raylet and its agents, which nothing shuts down then, and the agents hang
+        for good once the raylet dies with the driver."""
+        if self._proc is None or self._proc.stdin is None:
+            return
+        try:
+            self._proc.stdin.close()
+        except OSError:
+            pass
+
 
 @dataclass
 class _Session:
@@ -368,7 +380,7 @@ def connect(ray, options: RayOptions, workers: int | None, env: dict[str, Any]) 
             ray.init(address="local", num_cpus=max(1.0, (workers or 1) * options.num_cpus),
                      include_dashboard=False, _node_ip_address="127.0.0.1", **common)
         except BaseException:
-            guard.stop()
+            guard.abort()
             raise
     return _Session(True, guard)
 

@@ -6,14 +6,16 @@ Ray starts its GCS server and raylet with ``PR_SET_PDEATHSIG``, so they die with
 and the workers die with the raylet; but the agents the raylet starts (dashboard agent,
 runtime-env agent) notice the raylet's death and then hang trying to report it to the dead
 GCS server, alive under PID 1 for good (Ray 2.61, Linux). This guard, started by
-:func:`agents.evaluation.ray_executor.connect` right after the local ``ray.init``, records
-every descendant of the driver (PID and start time, from ``/proc``) every ``POLL_S``; when
-its stdin reaches end-of-file - the driver's end of the pipe closed, whatever ended the
-driver - it sends SIGTERM, then SIGKILL after ``GRACE_S``, to the recorded processes still
-alive (same start time, so a reused PID is never hit) and exits. ``stop`` on stdin (the driver
-shut Ray down itself) ends it without killing anything. It ignores SIGINT: a terminal's Ctrl-C
-is the driver's to handle. A process started less than ``POLL_S`` before the driver died may
-be missed. Self-contained (standard library only), Linux only (``/proc``).
+:func:`agents.evaluation.ray_executor.connect` right before the local ``ray.init``, records
+every descendant of the driver started after the guard (PID and start time, from ``/proc``)
+every ``POLL_S``; when its stdin reaches end-of-file - the driver's end of the pipe closed,
+whatever ended the driver, or the driver closed it because ``ray.init`` failed - it sends
+SIGTERM, then SIGKILL after ``GRACE_S``, to the recorded processes still alive (same start
+time, so a reused PID is never hit) and exits. The driver's processes older than the guard are
+not Ray's and left alone (a driver whose ``ray.init`` failed goes on with them). ``stop`` on
+stdin (the driver shut Ray down itself) ends it without killing anything. It ignores SIGINT:
+a terminal's Ctrl-C is the driver's to handle. A process started less than ``POLL_S`` before
+the driver died may be missed. Self-contained (standard library only), Linux only (``/proc``).
 """
 
 from __future__ import annotations
@@ -77,6 +79,7 @@ def watch(driver: int) -> None:
     """Record the driver's descendants until its pipe closes (kill them) or says ``stop``."""
     known: dict[int, int] = {}
     me = os.getpid()
+    since = (_stat(me) or (0, 0))[1]  # clock ticks: what the driver started before the guard is not Ray's
     while True:
         ready, _, _ = select.select([sys.stdin], [], [], POLL_S)
         if ready:
@@ -85,7 +88,7 @@ def watch(driver: int) -> None:
                 break
             if b"stop" in data:
                 return
-        known.update(descendants(driver))
+        known.update({pid: start for pid, start in descendants(driver).items() if start >= since})
         known.pop(me, None)
     kill_leftovers(known)
 
