@@ -228,7 +228,9 @@ def test_a_task_interrupted_in_its_worker_interrupts_the_run_an_episode_error_do
                 ray_executor._result(ray, ref, task, on_error)
         assert recorded == []
         assert ray_executor._result(ray, ray.remote(broken).options(**once).remote(), task, on_error) is None
-        assert len(recorded) == 1 and isinstance(recorded[0], ValueError)  # RayTaskError(ValueError)
+        # the episode's own error, one line as on the other executors; the remote traceback kept
+        assert len(recorded) == 1 and type(recorded[0]) is ValueError and str(recorded[0]) == "episode bug"
+        assert isinstance(recorded[0].__cause__, ray.exceptions.RayTaskError)
     finally:
         ray.shutdown()
 

@@ -460,8 +460,20 @@ def _result(ray, ref, task: EpisodeTask,
     try:
         return ray.get(ref)
     except Exception as exc:  # noqa: BLE001 - reported, the run goes on (unless interrupted)
-        _handle(task, exc, on_error, interrupt_types(ray))
+        _handle(task, _episode_error(ray, exc), on_error, interrupt_types(ray))
         return None
+
+
+def _episode_error(ray, exc: Exception) -> BaseException:
+    """The episode's own exception of a task that raised in its worker, as the other executors
+    report it: Ray hands the driver a ``RayTaskError`` whose text is the whole remote traceback
+    (with terminal colour codes), which would be the one-line ``error`` of ``errors.jsonl`` and
+    of the console message. The remote traceback stays attached as its ``__cause__``."""
+    cause = getattr(exc, "cause", None)
+    if isinstance(exc, ray.exceptions.RayTaskError) and isinstance(cause, Exception):
+        cause.__cause__ = exc
+        return cause
+    return exc
 
 
 def _schedule(ray, tasks, workers, on_error, options: RayOptions) -> Iterator[EpisodeResult]:
