@@ -17,8 +17,10 @@ from agents.evaluation.report import (
     comparison_table,
     describe,
     paired_differences,
+    paired_table,
     summarize,
     t_half_width,
+    wilson,
 )
 from agents.evaluation.runner import tasks_of
 from av_mpc_env.config import ConfigError
@@ -42,6 +44,29 @@ def test_paired_differences_use_only_common_seeds():
     assert r["n"] == 3 and r["mean"] == pytest.approx((1.1 + 0.9 + 1.1) / 3)
     assert r["ci95_low"] < r["mean"] < r["ci95_high"]
     assert r["ci95"] == pytest.approx(t_half_width(np.array([1.1, 0.9, 1.1])))
+
+
+def test_paired_collision_difference_has_an_interval_when_every_pair_agrees():
+    """No collision of either agent in 20 seeds is no proof of a difference of exactly 0 (the
+    t interval of 20 zero differences was [+0, +0]); the collision flag's paired difference is
+    Newcombe's interval of two paired rates, from their Wilson intervals."""
+    rows = [{"scenario": "s", "agent": a, "seed": k, "collision": c}
+            for k in range(20) for a, c in (("ref", 0.0), ("same", 0.0), ("always", 1.0))]
+    d = paired_differences(rows, "ref", ("collision",))["s"]
+    upper = wilson(0, 20)[1]  # 0.161
+    assert d["same"]["collision"] == pytest.approx({"n": 20, "mean": 0.0, "ci95": None,
+                                                    "ci95_low": -upper, "ci95_high": upper})
+    assert d["always"]["collision"] == pytest.approx({"n": 20, "mean": 1.0, "ci95": None,  # both rates' errors
+                                                      "ci95_low": 1.0 - np.hypot(upper, upper), "ci95_high": 1.0})
+    assert "| s | same | 20 | +0 [-0.161, +0.161] |" in paired_table({"s": d}, "ref")
+    # Fagerland, Lydersen & Laake (2014), Stat. Med. 33:2850, Table VI: the pairs (1, 1, 7, 12)
+    # (both, agent only, reference only, neither) give -0.286 (-0.507 to -0.026)
+    counts = ((1.0, 1.0), 1), ((1.0, 0.0), 1), ((0.0, 1.0), 7), ((0.0, 0.0), 12)
+    flags = [pair for pair, k in counts for _ in range(k)]
+    rows = [{"scenario": "s", "agent": a, "seed": k, "collision": pair[i]}
+            for k, pair in enumerate(flags) for i, a in enumerate(("b", "ref"))]
+    c = paired_differences(rows, "ref", ("collision",))["s"]["b"]["collision"]
+    assert (c["mean"], c["ci95_low"], c["ci95_high"]) == pytest.approx((-0.2857, -0.507, -0.026), abs=1e-3)
 
 
 def test_a_table_cell_at_n_1_gives_its_value_once():

@@ -6,7 +6,9 @@
   where no interval exists; tables print "n = 1"), 5th and 95th percentile, min, max; the collision rate with a
   Wilson 95 % interval. Under ``paired``: per scenario, every agent's per-seed difference
   to the reference agent (agent minus reference, on the seeds both ran: a paired comparison)
-  for the :data:`PAIRED_METRICS`, with the mean, its t interval (null for a single pair) and n.
+  for the :data:`PAIRED_METRICS`, with the mean, its t interval (null for a single pair) and n;
+  for the collision flag Newcombe's interval of the difference of two paired rates
+  (:func:`paired_rate_difference`: at any n, ``ci95`` null as it is not symmetric).
   Under ``training_seeds``: per scenario and group of agents (an RL agent's training seeds,
   ``training_seeds:`` in the experiment), :func:`training_seed_summary`.
 * ``report.md`` - the comparison table (collision rate, min front gap mean and p5,
@@ -42,6 +44,8 @@ SUMMARY_METRICS = (*METRIC_NAMES, *(c for c in EXTRA_COLUMNS if c != "decision_s
 
 #: Metrics whose per-seed differences to the reference agent the report shows.
 PAIRED_METRICS = ("collision", "min_front_gap_m", "accel_dev_rms", "rms_jerk", "mean_speed_mps")
+#: 0/1 metrics: their paired difference is one of two rates (:func:`paired_rate_difference`).
+RATE_METRICS = ("collision",)
 
 
 def t_quantile(n: int, level: float = 0.95) -> float:
@@ -121,8 +125,9 @@ def paired_differences(
 ) -> dict[str, dict[str, dict[str, Any]]]:
     """{scenario: {agent: {metric: {n, mean, ci95, ci95_low, ci95_high}}}}: the per-seed
     difference agent - ``reference`` on the seeds both ran (paired), for every other agent of
-    a scenario the reference ran on. A metric missing from the rows is left out. In a sweep a
-    pair is the same seed in the same cell (every cell both agents ran)."""
+    a scenario the reference ran on, with the t interval of the mean difference (a
+    :data:`RATE_METRICS` flag: :func:`paired_rate_difference`). A metric missing from the rows
+    is left out. In a sweep a pair is the same seed in the same cell (every cell both agents ran)."""
     by_key = {(r["scenario"], r["agent"], (r["seed"], row_cell_id(r))): r for r in rows}
     out: dict[str, dict[str, dict[str, Any]]] = {}
     for scenario in dict.fromkeys(r["scenario"] for r in rows):
@@ -140,10 +145,43 @@ def paired_differences(
             for m in metrics:
                 if m not in pairs[0][0] or m not in pairs[0][1]:
                     continue
+                if m in RATE_METRICS:
+                    flags = np.array([(a[m], r[m]) for a, r in pairs], dtype=float)
+                    diffs[m] = {"n": len(pairs), **paired_rate_difference(flags[:, 0], flags[:, 1])}
+                    continue
                 d = np.array([a[m] - r[m] for a, r in pairs], dtype=float)
                 diffs[m] = {"n": int(d.size), **mean_interval(d)}  # one pair: no interval
             out[scenario][agent] = diffs
     return out
+
+
+def paired_rate_difference(agent: np.ndarray, reference: np.ndarray) -> dict[str, Any]:
+    """{mean, ci95, ci95_low, ci95_high} of the difference of two rates of 0/1 flags on the
+    same seeds (agent minus reference): Newcombe's square-and-add interval for paired rates
+    (Newcombe 1998, Stat. Med. 17:2635, with the corrected correlation of Fagerland et al.)
+    from the Wilson interval of each rate.
+
+    Not the t interval of the per-seed differences: when every pair agrees (no collision for
+    either agent in 50 seeds) the differences have no variance and the t interval is
+    [+0, +0], a certainty that 50 episodes do not give, and near 0 or 1 it is too narrow
+    (the reason the rate itself has a Wilson interval). This one holds at any n, also n = 1.
+    It is not symmetric, so ``ci95`` (a half-width) is None; the ends are in [-1, 1].
+    """
+    n = agent.size
+    both = int(np.sum((agent > 0.5) & (reference > 0.5)))
+    only_agent = int(np.sum((agent > 0.5) & (reference <= 0.5)))
+    only_ref = int(np.sum((agent <= 0.5) & (reference > 0.5)))
+    neither = n - both - only_agent - only_ref
+    p1, p2 = (both + only_agent) / n, (both + only_ref) / n
+    l1, u1 = wilson(both + only_agent, n)
+    l2, u2 = wilson(both + only_ref, n)
+    margins = (both + only_agent) * (only_ref + neither) * (both + only_ref) * (only_agent + neither)
+    cross = both * neither - only_agent * only_ref
+    corrected = cross - n / 2 if cross > n / 2 else (0.0 if cross >= 0 else cross)  # continuity-corrected
+    phi = corrected / math.sqrt(margins) if margins > 0 else 0.0  # an empty margin: no correlation
+    low = p1 - p2 - math.sqrt(max((p1 - l1) ** 2 - 2 * phi * (p1 - l1) * (u2 - p2) + (u2 - p2) ** 2, 0.0))
+    high = p1 - p2 + math.sqrt(max((u1 - p1) ** 2 - 2 * phi * (u1 - p1) * (p2 - l2) + (p2 - l2) ** 2, 0.0))
+    return {"mean": p1 - p2, "ci95": None, "ci95_low": max(-1.0, low), "ci95_high": min(1.0, high)}
 
 
 def paired_table(paired: dict[str, dict[str, dict[str, Any]]], reference: str) -> str:
@@ -159,7 +197,7 @@ def paired_table(paired: dict[str, dict[str, dict[str, Any]]], reference: str) -
                 d = diffs.get(m)
                 if d is None:
                     cells.append("-")
-                elif d["ci95"] is None:
+                elif d["ci95_low"] is None:
                     cells.append(f"{d['mean']:+.3g} [n/a]")
                 else:
                     cells.append(f"{d['mean']:+.3g} [{d['ci95_low']:+.3g}, {d['ci95_high']:+.3g}]")
@@ -396,7 +434,8 @@ def write_report(path: str | Path, figures: bool = True) -> dict[str, Any]:
           "Intervals: 95 % Student t for means (none at n = 1), Wilson for the collision rate.", "",
           comparison_table(summary), "",
           f"## Paired differences to {reference}", "",
-          f"Per seed, agent minus {reference} on the same seeds; mean and 95 % t interval. "
+          f"Per seed, agent minus {reference} on the same seeds; mean and 95 % t interval (collision: "
+          "Newcombe's interval of the difference of two paired rates, from their Wilson intervals). "
           "An interval that excludes 0 is a difference the seeds support.", "",
           paired_table(paired, reference) if any(paired.values()) else f"(no other agent ran where {reference} ran)", "",
           *(_across_section(across) if across else []),
