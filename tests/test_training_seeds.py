@@ -87,6 +87,25 @@ def test_across_seed_mean_and_t_interval_over_per_seed_means():
     assert single["n"] == 1 and single["rms_jerk"]["ci95"] is None
 
 
+def test_the_across_seed_collision_interval_is_never_narrower_than_the_pooled_episodes_give():
+    """Three training seeds without a collision in 100 episodes each: the t interval across
+    them is [0, 0] (no variance), a certainty 300 episodes do not give; the reported interval
+    contains the Wilson interval of the 300 episodes pooled. Where the seeds differ the t
+    interval is the wider one and stays."""
+    from agents.evaluation.report import wilson
+
+    def group(crashes_per_seed: list[int]) -> dict:
+        rows = [{"scenario": "s", "agent": f"a{k}", "seed": e, "collision": float(e < c)}
+                for k, c in enumerate(crashes_per_seed) for e in range(100)]
+        return training_seed_summary(rows, {"g": ["a0", "a1", "a2"]}, ("collision",))["s"]["g"]["collision"]
+
+    none = group([0, 0, 0])
+    assert none["mean"] == 0.0 and none["ci95_low"] == 0.0
+    assert none["ci95_high"] == pytest.approx(wilson(0, 300)[1]) and none["ci95_high"] > 0.01  # 0.0126
+    spread = group([0, 34, 0])  # PPO on cut-in: the seeds decide, t interval [0, 0.60]
+    assert spread["ci95_high"] == pytest.approx(34 / 300 + student_t.ppf(0.975, 2) * np.std([0, 0.34, 0], ddof=1) / np.sqrt(3))
+
+
 def test_missing_models_of_every_training_seed_are_named(tmp_path: Path):
     models = tmp_path / "none"
     exp = _exp({"agent": "ppo", "training_seeds": [0, 1], "config": {"model_dir": str(models)}})

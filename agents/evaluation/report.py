@@ -220,7 +220,8 @@ def training_seed_summary(
     ``collision`` its collision rate), and the group's mean is the mean of those n values
     with the Student-t 95 % interval t(0.975, n - 1) s / sqrt(n) across them (null at n = 1;
     n = 3 training seeds: t = 4.30). Members that did not run on a scenario are left out
-    (n counts those that did). The collision-rate interval is clipped to [0, 1].
+    (n counts those that did). The collision-rate interval is clipped to [0, 1] and widened to
+    contain the Wilson interval of the members' episodes pooled (:func:`_with_pooled_rate`).
     """
     out: dict[str, dict[str, dict[str, Any]]] = {}
     for scenario in dict.fromkeys(r["scenario"] for r in rows):
@@ -235,9 +236,27 @@ def training_seed_summary(
                     continue  # a column missing from an older episodes.csv
                 x = np.array([np.mean([r[m] for r in rs]) for _, rs in members], dtype=float)
                 rate_bounds = (0.0, 1.0) if m == "collision" else None  # a rate: the interval clipped to [0, 1]
-                stats[m] = {**mean_interval(x, rate_bounds), "per_seed": [float(v) for v in x]}
+                interval = mean_interval(x, rate_bounds)
+                if m == "collision":
+                    interval = _with_pooled_rate(interval, [[r[m] for r in rs] for _, rs in members])
+                stats[m] = {**interval, "per_seed": [float(v) for v in x]}
             out.setdefault(scenario, {})[group] = stats
     return out
+
+
+def _with_pooled_rate(interval: dict[str, Any], flags: list[list[float]]) -> dict[str, Any]:
+    """The across-seed interval of a rate widened to contain the Wilson interval of all the
+    members' episodes pooled. The t interval across training seeds measures how much the rate
+    depends on the seed, not how well each seed's episodes measure it: when every seed has the
+    same rate (0 collisions in 100 episodes each) it is [0, 0], a certainty no finite number of
+    episodes gives; the pooled Wilson interval is that within-seed floor (0 of 300: [0, 0.013]).
+    At one training seed (no across-seed interval) nothing changes."""
+    if interval.get("ci95_low") is None:
+        return interval
+    pooled = [f for member in flags for f in member]
+    low, high = wilson(int(round(sum(pooled))), len(pooled))
+    # ci95 stays the t half-width (the ends were already clipped to [0, 1], not mean +- ci95)
+    return {**interval, "ci95_low": min(interval["ci95_low"], low), "ci95_high": max(interval["ci95_high"], high)}
 
 
 def training_seed_table(across: dict[str, dict[str, dict[str, Any]]]) -> str:
