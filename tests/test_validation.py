@@ -267,6 +267,24 @@ def test_stepping_a_finished_episode_raises() -> None:
     assert distance < 20.0
 
 
+@pytest.mark.parametrize(("options", "match"), [
+    ({"configs": {"duration_s": 0.3}}, r"reset options: unknown key\(s\) 'configs'; allowed: 'config'"),
+    ({"config": {"duration_s": 0.3}, "seed": 1}, r"unknown key\(s\) 'seed'"),
+    (3, r"reset options: expected a mapping"),
+])
+def test_unknown_reset_options_are_refused_and_change_nothing(options, match) -> None:
+    """highway-env reads only ``options["config"]``: a typo (``configs``) reset with the old
+    config without a word, and a non-mapping raised a bare TypeError."""
+    env = _make()
+    obs, _ = env.reset(seed=0)
+    with pytest.raises(ConfigError, match=match):
+        env.reset(seed=1, options=options)
+    assert env.unwrapped.cfg.duration_s == 30.0  # not applied, in part or whole
+    np.testing.assert_array_equal(env.reset(seed=0, options={})[0], obs)
+    env.reset(seed=0, options={"config": {"duration_s": 0.3}})  # the one option, as configure() applies it
+    assert env.unwrapped.cfg.max_decisions == 3
+
+
 def test_am_plan_leaving_the_road_is_a_failure_with_fallback() -> None:
     """Leader-braking with the ego at 40 m/s (highway-env's speed cap; the 50 m/s once given here
     was clipped to it): the soft road bounds let the QP swerve off the road; that plan now

@@ -33,6 +33,7 @@ and the stop light in :class:`~av_mpc_env.road.ScenarioRoad`, observations in
 from __future__ import annotations
 
 import copy
+from collections.abc import Mapping
 from typing import Any
 
 import gymnasium as gym
@@ -175,7 +176,13 @@ class ScenarioEnv(AbstractEnv):
         action space's random state as it was: highway-env samples an action for its reset
         info (the info's terms do not depend on it), which advanced a user's seeded
         ``env.action_space.seed(123)``, so the first sample after a reset was the seeded
-        sequence's second (CartPole gives the first)."""
+        sequence's second (CartPole gives the first).
+
+        :param options: ``None`` or ``{"config": {...}}``, highway-env's one reset option:
+            overrides applied as :meth:`configure` applies them (they stay for later resets).
+        :raises ConfigError: another option key, or options that are not a mapping.
+        """
+        _check_reset_options(options)  # before the reseed: a refused reset changes nothing
         self._apply_config_edits()
         space = getattr(self, "action_space", None)
         rng = getattr(space, "_np_random", None)  # None: never sampled or seeded, nothing to keep
@@ -409,6 +416,29 @@ class ScenarioEnv(AbstractEnv):
         if self.viewer is None:
             self.viewer = ScenarioViewer(self)
         return super().render()
+
+
+#: The keys of ``reset(options=...)``: highway-env's ``AbstractEnv.reset`` reads ``"config"`` alone.
+RESET_OPTIONS = ("config",)
+
+
+def _check_reset_options(options: Any) -> None:
+    """Refuse reset options this env would ignore: highway-env reads ``options["config"]``
+    and skips any other key, so a typo (``{"configs": {...}}``) reset with the old config
+    without a word, and a non-mapping raised a bare ``TypeError`` inside highway-env."""
+    if options is None:
+        return
+    if not isinstance(options, Mapping):
+        raise ConfigError(
+            f"reset options: expected a mapping such as {{'config': {{...}}}} (or None), "
+            f"got {type(options).__name__} {options!r}"
+        )
+    unknown = [key for key in options if key not in RESET_OPTIONS]
+    if unknown:
+        raise ConfigError(
+            f"reset options: unknown key(s) {', '.join(map(repr, unknown))}; allowed: "
+            f"{', '.join(map(repr, RESET_OPTIONS))} (overrides, applied as env.unwrapped.configure({{...}}) applies them)"
+        )
 
 
 def _kept(old: gym.Space | None, new: gym.Space) -> gym.Space:
