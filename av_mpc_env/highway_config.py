@@ -18,9 +18,11 @@ SCENARIO_KEYS = frozenset(f.name for f in dataclasses.fields(ScenarioConfig))
 #: highway-env config keys that mirror ``ScenarioConfig.render``
 RENDER_KEYS = {"screen_width": "screen_width", "screen_height": "screen_height", "scaling": "scaling",
                "centering_position": "centering_position"}
-#: highway-env config keys read live by its viewer (editing them needs no reset)
-LIVE_KEYS = frozenset({"show_trajectories", "render_agent", "offscreen_rendering", "manual_control",
-                       "real_time_rendering"})
+#: highway-env config keys read live by its viewer (editing them needs no reset). Not
+#: ``show_trajectories`` (highway-env 1.12 reads it nowhere) nor ``manual_control`` (read only in
+#: highway-env's own step loop, which this env replaces; its keyboard handler ignores this
+#: action type): edits of those did nothing, so they are refused as keys this env does not use.
+LIVE_KEYS = frozenset({"render_agent", "offscreen_rendering", "real_time_rendering"})
 
 
 def highway_config(c: ScenarioConfig) -> dict[str, Any]:

@@ -33,7 +33,20 @@ def test_config_edit_takes_effect_at_next_reset() -> None:
     env.unwrapped.config["scaling"] = 3.0  # highway-env's name of render.scaling
     env.reset(seed=0)
     assert env.unwrapped.cfg.render.scaling == 3.0
-    env.unwrapped.config["show_trajectories"] = True  # read live by highway-env's viewer
+    env.unwrapped.config["real_time_rendering"] = True  # read live by highway-env's viewer
+    env.reset(seed=0)
+
+
+@pytest.mark.parametrize("key", ["show_trajectories", "manual_control"])
+def test_highway_env_keys_that_nothing_reads_are_refused(key: str) -> None:
+    """highway-env 1.12 reads ``show_trajectories`` nowhere and ``manual_control`` only in its
+    own step loop (this env has its own, and its keyboard handler ignores this action type):
+    both edits were accepted as "read live by the viewer" and did nothing."""
+    env = gym.make(av_mpc_env.env_id("cut-in"))
+    env.unwrapped.config[key] = True
+    with pytest.raises(ConfigError, match=rf"\['{key}'\] is not a setting of this env \(it would be ignored\)"):
+        env.reset(seed=0)
+    assert env.unwrapped.config[key] is False  # undone
     env.reset(seed=0)
 
 
