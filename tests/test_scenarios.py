@@ -235,6 +235,25 @@ def test_subprocess_vector_env_with_module_id() -> None:
     assert env.unwrapped.base_cfg.randomized
 
 
+def test_a_custom_scenario_in_spawned_vector_env_workers_through_its_module(tmp_path, monkeypatch) -> None:
+    """A scenario of ``register_scenario`` is registered in the process that called it only: a
+    spawned (or forkserver) worker knows it when the id names a module that registers it on
+    import, as the README says (``"myscenarios:av_mpc_env/<name>-v0"``)."""
+    (tmp_path / "myscenarios_t.py").write_text(
+        "import av_mpc_env\n"
+        "av_mpc_env.register_scenario({'road': {'lanes': 3}, 'ego': {'lane': 2}}, name='three-lanes-t')\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))  # spawned workers start with the parent's sys.path
+    make = functools.partial(gym.make, "myscenarios_t:av_mpc_env/three-lanes-t-v0")
+    envs = gym.vector.AsyncVectorEnv([make], context="spawn")
+    try:
+        obs, _ = envs.reset(seed=0)
+        assert obs.shape[0] == 1
+        assert envs.get_attr("scenario_name") == ("three-lanes-t",)
+    finally:
+        envs.close()
+
+
 #: ScenarioConfig keys whose defaults (av_mpc_env/env_config.py, the one place of defaults)
 #: are benchmark settings rather than part of a scenario: a scenario YAML does not restate them.
 BENCHMARK_SETTINGS = ("simulation_frequency", "policy_frequency", "action", "observation", "metrics", "reward",
