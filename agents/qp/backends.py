@@ -234,9 +234,10 @@ class DenseBackend:
     workspace warm-started from the previous active set while H and the rows are constant (the
     speed-shaping MPC); when they change per solve (the AM layers and the joint SCP) a one-shot
     solve from an empty active set, without the rows the variables' bounds make redundant
-    (:mod:`agents.qp.presolve`), and where the penalty slacks are many (``per_step``, ``per_block``)
-    first with them fixed at 0 (:mod:`agents.qp.penalty`, exact: checked per solve). Measured on the AM layer QPs of `am-mpc` with ``per_family`` slacks
-    (singular H in the slack columns), each against a fresh Clarabel solve of the same data:
+    (:mod:`agents.qp.presolve`), and where the penalty slacks are many (``per_step``,
+    ``per_block``) first with them fixed at 0 (:mod:`agents.qp.penalty`, exact: checked per
+    solve). Measured on the AM layer QPs of `am-mpc` with ``per_family`` slacks (singular H in
+    the slack columns), each against a fresh Clarabel solve of the same data:
     along a stop-line episode (seed 0, 400 steps) cold start took half the DAQP iterations
     (26196 for 2641 QPs against 51269 for 2678 warm) with as few answers above Clarabel's
     optimum by more than 1e-6 relative (3, at most 3e-5, against 5, at most 2e-5); along a

@@ -4,8 +4,9 @@ The AM layers and the joint SCP soften their collision, road and stop-line rows 
 ``s >= 0`` that have no quadratic cost and a linear one, ``w s`` (the exact-penalty form of
 the slack terms, :data:`agents.am_mpc.model.SLACK_TERMS`). In DAQP's form
 (:class:`agents.qp.condense.DenseQP`) such a slack is a column ``j`` with ``H[j, :] = 0``,
-bounds ``[0, inf)`` and ``f_j > 0``. Its zero rows make ``H`` singular, which DAQP handles by
-proximal iterations; on most solves every slack is zero at the optimum anyway.
+bounds ``[0, inf)`` and ``f_j > 0``. Its zero rows make ``H`` singular, and on most solves every
+slack is zero at the optimum anyway (on 1218 recorded ``per_family`` layer QPs DAQP took 37
+iterations on average for the full QP, 22 with the slacks fixed at 0).
 
 So a solve first fixes those columns at 0 and solves the smaller QP (``H`` there is the inputs'
 block). Its answer ``y`` is the full QP's optimum with ``s = 0`` exactly when the KKT
@@ -38,7 +39,7 @@ from agents.qp.condense import INF, DenseQP
 REDUCED_COST_TOL = 1e-9
 #: fix the slacks only when they are at least this share of the variables: below it the
 #: smaller QP saves less than building it and the solves that need the full QP cost
-#: (measured: ``per_step`` 150 of 200 variables, step 0.42x; ``per_block`` 15 of 65, 0.97x;
+#: (measured: ``per_step`` 150 of 200 variables, step 0.43x; ``per_block`` 15 of 65, 0.97x;
 #: ``per_family`` 2 of 53, 1.06x, i.e. slower)
 MIN_SHARE = 0.1
 
