@@ -30,7 +30,7 @@ import scipy.sparse as sp
 from agents.qp.condense import INF, Condensed
 from agents.qp.data import AffineQPData, QPData
 from agents.qp.parametric import ParametricCondensed, StateMapFactory
-from agents.qp.penalty import FixedSlacks
+from agents.qp.penalty import FixedSlacks, penalty_slacks
 from agents.qp.presolve import RowPresolve
 
 #: Backend names accepted by :func:`make_backend`.
@@ -289,7 +289,6 @@ class DenseBackend:
         self.fix_slacks = True
         self.slacks_fixed = 0  # solves answered with the penalty slacks fixed at 0
         self._slacks_were_needed = False  # the last full solve had a penalty slack above 0
-        self._shape: tuple[int, int] | None = None
 
     def _setup(self, dense) -> None:
         """A new DAQP workspace for the structure of ``dense`` (bounds free: the first
@@ -365,10 +364,8 @@ class DenseBackend:
         # Slacks that were needed tend to be needed in the next solve too (the same conflict):
         # then the full QP comes first, until an answer has every penalty slack at 0 again.
         # Only the order of the attempts depends on it, never the answer.
-        candidates = fixed if fixed is not None else FixedSlacks.of(dense) if self.fix_slacks else None
-        self._slacks_were_needed = bool(
-            flag == 1 and candidates is not None and np.any(np.asarray(y)[candidates.columns] > 1e-12)
-        )
+        slacks = fixed.columns if fixed is not None else penalty_slacks(dense) if self.fix_slacks else None
+        self._slacks_were_needed = bool(flag == 1 and slacks is not None and np.any(np.asarray(y)[slacks] > 1e-12))
         return y, flag, info, native + t_full
 
     def _one_shot(self, dense, presolve: RowPresolve) -> tuple[Any, int, dict, np.ndarray, float]:

@@ -129,9 +129,10 @@ class ParametricCondensed:
         lu = scipy.sparse.linalg.splu(self.E_s.at(A))
         return lu.solve(data.b[:ne]), -lu.solve(self.E_r.dense(A))
 
-    def _condense(self, data: QPData, lu_only: bool = False):
-        """(m_s, M_s, G M, g) at ``data`` with every inequality row: rows ``G M y <= g``."""
-        m_s, M_s = self._eliminate(data, lu_only)
+    def _condense(self, data: QPData):
+        """(m_s, M_s, G M, g) at ``data`` with every inequality row: rows ``G M y <= g`` (for
+        the structure, once; a solve computes only the rows :meth:`_rows_per_solve` names)."""
+        m_s, M_s = self._eliminate(data)
         A = data.A_data
         G_s = self.G_s.at(A)
         GM = np.asarray(G_s @ M_s) + self.G_r.dense(A)

@@ -55,17 +55,12 @@ class FixedSlacks:
 
     @classmethod
     def of(cls, dense: DenseQP) -> FixedSlacks | None:
-        """The reduction of ``dense``, or None if it has no penalty slack (every variable
-        must be simply bounded, as in every AM layer and joint QP)."""
+        """The reduction of ``dense``, or None if it has too few penalty slacks
+        (:func:`penalty_slacks`)."""
+        cand = penalty_slacks(dense)
+        if cand is None:
+            return None
         n = len(dense.f)
-        if len(dense.bu) - dense.A.shape[0] != n:
-            return None
-        cand = np.flatnonzero((dense.bl[:n] == 0.0) & (dense.bu[:n] >= INF) & (dense.f > 0.0))
-        if len(cand) == 0:
-            return None
-        cand = cand[~(dense.H[cand] != 0.0).any(axis=1)]
-        if len(cand) < MIN_SHARE * n or len(cand) == n:
-            return None
         kept, flat = _indices(n, cand.tobytes())
         k = len(kept)
         reduced = DenseQP(
@@ -91,6 +86,22 @@ class FixedSlacks:
         y = np.zeros(len(self.kept) + len(self.columns))
         y[self.kept] = y_reduced
         return y
+
+
+def penalty_slacks(dense: DenseQP) -> np.ndarray | None:
+    """The penalty-slack columns of ``dense`` (no quadratic cost, bounds [0, inf), a positive
+    linear cost), or None if they are fewer than :data:`MIN_SHARE` of the variables, or all of
+    them, or a variable has no simple bound (every AM layer and joint QP has them all)."""
+    n = len(dense.f)
+    if len(dense.bu) - dense.A.shape[0] != n:
+        return None
+    cand = np.flatnonzero((dense.bl[:n] == 0.0) & (dense.bu[:n] >= INF) & (dense.f > 0.0))
+    if len(cand) == 0:
+        return None
+    cand = cand[~(dense.H[cand] != 0.0).any(axis=1)]
+    if len(cand) < MIN_SHARE * n or len(cand) == n:
+        return None
+    return cand
 
 
 @lru_cache(maxsize=64)
